@@ -33,7 +33,7 @@ from .kernels import csr_normal_apply, csr_transpose_apply, face_classes, fricti
 from .operators import stress_div, stress_div_adjoint
 from .packing import Packing
 from .qp import BoxProjector, QPResult, apgd
-from .qp_kernels import project_traceless_into, traceless_gradient_step, traceless_residual
+from .qp_kernels import apgd_csr, project_traceless_into, traceless_gradient_step, traceless_residual
 
 
 def project_traceless_box(y, m):
@@ -167,6 +167,19 @@ class SupportOperator:
         return csr_normal_apply(self.indptr, self.indices, self.data,
                                 np.ascontiguousarray(x, dtype=np.float64))
 
+    def solve(self, b, m, n_triples, x0, tol, rtol, max_iter, lipschitz,
+              check_every=5) -> QPResult:
+        """``qp.apgd`` on min 1/2 x^T A2_SS x + b^T x over the traceless box of bound m (its
+        first 3 n_triples entries the diagonal triples; n_triples = 0: the box |x| <= m), step
+        1/lipschitz, as one compiled loop (``qp_kernels.apgd_csr``; same iterates)."""
+        x, it, matvecs, res, tol_used = apgd_csr(
+            self.indptr, self.indices, self.data, np.ascontiguousarray(b, dtype=np.float64),
+            np.ascontiguousarray(m, dtype=np.float64), int(n_triples),
+            np.ascontiguousarray(x0, dtype=np.float64), 1.0 / float(lipschitz), float(tol),
+            float(rtol), int(max_iter), int(check_every))
+        return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
+                        converged=bool(res <= tol_used))
+
 
 class FrictionProblem:
     """The friction QP on one solid mask (matrix-free)."""
@@ -178,12 +191,21 @@ class FrictionProblem:
         self.diag_basis = np.array([[1.0], [-1.0]]) if d == 2 else np.eye(3)
         k = self.diag_basis.shape[1]
         self.packing = Packing([(k, *grid.shape)] + [grid.edge_shape(a, b) for a, b in grid.edge_pairs])
-        # ||D2 B||^2: on the infinite grid the Fourier symbol of D2 B (D2 B)^T is |k|^2 I in 2D
-        # (s_xx = -s_yy = u and s_xy form a Cauchy-Riemann pair) and |k|^2 I + k k^H - diag|k_a|^2
-        # in 3D, |k_a|^2 <= 4, so ||.||^2 = 8 (2D), 20 (3D); our operator is a compression of it
-        # (fewer unknowns, masked faces), whose norm is no larger. Power iteration on 40x20 and
-        # 20^3 grids gives 7.97 and 19.9.
-        self.lipschitz = 8.0 if d == 2 else 20.0
+        # Step bound: the largest eigenvalue of A2 on the subspace the iterates live in. On the
+        # infinite grid the Fourier symbol of D2 B (D2 B)^T is |k|^2 I in 2D (s_xx = -s_yy = u
+        # and s_xy form a Cauchy-Riemann pair), |k_a|^2 <= 4, so 8. In 3D it is
+        # |k|^2 I + k k^H - diag|k_a|^2 over all unknowns (20), but the iterates stay traceless
+        # (the projection keeps each diagonal triple's sum 0, so the step sees P A2 P, P the
+        # projection onto traceless triples); there the diagonal stresses contribute
+        # diag|k_a|^2 - k k^H / 3, and the symbol is M = |k|^2 I + (2/3) k k^H - diag|k_a|^2.
+        # For a unit v, v^H M v <= w^T N w with w_a = |v_a| and the entrywise non-negative
+        # N = diag(sum_{b != a} c_b) + (2/3) sqrt(c c^T), c_a = |k_a|^2 in [0, 4]; N's entries
+        # grow with every c_a, so its Perron root is largest at c = 4: 8 I + (8/3) 1 1^T, 16.
+        # Our operator is a compression of the infinite one (fewer unknowns, masked faces; a
+        # cell's triple is in or out whole, so its traceless subspace is a subspace of the
+        # infinite one's), whose norm is no larger. Power iteration on 8^3, 16^3, 24^3 grids:
+        # 15.52, 15.86, 15.94 (over all unknowns 19.4, 19.8, 19.9).
+        self.lipschitz = 8.0 if d == 2 else 16.0
         # Numba kernel for apply_A (only the open/closed distinction of the faces matters)
         self._kernel = friction_apply_2d if d == 2 else friction_apply_3d
         self._kernel_args = tuple(face_classes(mask))
@@ -312,13 +334,13 @@ class FrictionProblem:
         x = np.zeros(m.size)
         if support.size == 0:
             return QPResult(x=x, iterations=0, matvecs=0, residual=0.0, converged=True)
-        n_cells = (int(np.count_nonzero(m[:self.packing.sizes[0] // 3] > 0))
-                   if self.mask.grid.dim == 3 else None)
+        n_triples = (int(np.count_nonzero(m[:self.packing.sizes[0] // 3] > 0))
+                     if self.mask.grid.dim == 3 else 0)
         m_s = np.ascontiguousarray(m[support])
         op = SupportOperator(self.matrix, support)
         b_s = op.adjoint(np.concatenate([np.asarray(f, dtype=np.float64).ravel() for f in q_p]))
-        res = apgd(op, b_s, self.projector(m_s, n_cells), np.asarray(x0)[support], tol=tol,
-                   max_iter=max_iter, rtol=rtol, lipschitz=self.lipschitz)
+        res = op.solve(b_s, m_s, n_triples, np.asarray(x0)[support], tol, rtol, max_iter,
+                       self.lipschitz)
         x[support] = res.x
         return QPResult(x=x, iterations=res.iterations, matvecs=res.matvecs,
                         residual=res.residual, converged=res.converged)

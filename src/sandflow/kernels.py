@@ -381,7 +381,15 @@ def friction_apply_3d(vec, c0, c1, c2):
 @nb.njit(cache=True)
 def csr_normal_apply(indptr, indices, data, x):
     """G^T (G x) for G in CSR form (indptr, indices, data); x has G's column count."""
-    out = np.zeros(x.size)
+    out = np.empty(x.size)
+    csr_normal_apply_into(indptr, indices, data, x, out)
+    return out
+
+
+@nb.njit(cache=True)
+def csr_normal_apply_into(indptr, indices, data, x, out):
+    """out = G^T (G x) (``csr_normal_apply`` into a given array, which must not be x)."""
+    out[:] = 0.0
     for r in range(indptr.size - 1):
         t = 0.0
         for k in range(indptr[r], indptr[r + 1]):
@@ -389,7 +397,6 @@ def csr_normal_apply(indptr, indices, data, x):
         if t != 0.0:
             for k in range(indptr[r], indptr[r + 1]):
                 out[indices[k]] += data[k] * t
-    return out
 
 
 @nb.njit(cache=True)

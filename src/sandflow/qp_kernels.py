@@ -18,6 +18,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .kernels import csr_normal_apply_into
+
 
 @nb.njit(cache=True, inline="always")
 def _clip(v, lo, hi):
@@ -210,3 +212,45 @@ def dot(a, b):
     for i in range(a.size):
         s += a[i] * b[i]
     return s
+
+
+# ---- restarted FISTA on a sparse normal matrix, the whole loop compiled ----------------------
+
+@nb.njit(cache=True)
+def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_iter,
+             check_every):
+    """``qp.apgd`` for A = G^T G (G in CSR form: indptr, indices, data) over the traceless-box
+    set of bound m with n_triples triples (n_triples = 0: the box |x_i| <= m_i), as one compiled
+    loop: the same iterates and stopping rule as ``qp.apgd`` with step inv_L (restart on
+    (y - x_{k+1}) . (x_{k+1} - x_k) > 0; the natural residual ||x - P(x - (A x + b))||_inf is
+    tested every check_every iterations, stop when <= max(tol, rtol x the residual at P(x0))).
+    Returns (x, iterations, matvecs, residual, the tolerance used)."""
+    n = b.size
+    x = np.empty(n)
+    project_traceless_into(x0, m, n_triples, x)
+    Ax = np.empty(n)
+    csr_normal_apply_into(indptr, indices, data, x, Ax)
+    work = np.empty(n)
+    res = traceless_residual(x, Ax, b, m, n_triples, work)
+    tol = max(tol, rtol * res)
+    y = x.copy()
+    Ay = Ax.copy()
+    xn = np.empty(n)
+    Axn = np.empty(n)
+    t = 1.0
+    it = 0
+    checked = True
+    every = max(check_every, 1)
+    while res > tol and it < max_iter:
+        it += 1
+        traceless_gradient_step(y, Ay, b, inv_L, m, n_triples, xn)
+        csr_normal_apply_into(indptr, indices, data, xn, Axn)
+        t = fista_momentum(x, Ax, xn, Axn, y, Ay, t)
+        x, xn = xn, x
+        Ax, Axn = Axn, Ax
+        checked = it % every == 0
+        if checked:
+            res = traceless_residual(x, Ax, b, m, n_triples, work)
+    if not checked:
+        res = traceless_residual(x, Ax, b, m, n_triples, work)
+    return x, it, it + 1, res, tol

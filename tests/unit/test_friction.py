@@ -108,3 +108,55 @@ def test_traceless_projection_of_clipped_triples():
                 hi = mid
         ref = np.clip(y[:, c] - 0.5 * (lo + hi), -m[c], m[c])
         assert np.allclose(x[:, c], ref, rtol=0, atol=1e-12)
+
+
+def test_compiled_support_loop_matches_apgd():
+    """``SupportOperator.solve`` (the whole FISTA loop compiled) takes the iterates of
+    ``qp.apgd`` with the same operator, projection and step: same iterations and solution."""
+    from sandflow.friction import SupportOperator
+    from sandflow.qp import apgd
+    for shape in [(9, 7), (6, 5, 7)]:
+        fp, p, p_wall, q_p = _friction_case(shape, 4)
+        m = fp.bounds(0.5, p, p_wall)
+        support = np.flatnonzero(m > 0)
+        op = SupportOperator(fp.matrix, support)
+        n_triples = (int(np.count_nonzero(m[:fp.packing.sizes[0] // 3] > 0))
+                     if len(shape) == 3 else 0)
+        m_s = np.ascontiguousarray(m[support])
+        rng = np.random.default_rng(5)
+        b = rng.standard_normal(support.size)
+        x0 = rng.standard_normal(support.size)
+        for rtol in (0.0, 0.01):
+            ref = apgd(op, b, fp.projector(m_s, n_triples or None), x0, tol=1e-9,
+                       max_iter=5000, rtol=rtol, lipschitz=fp.lipschitz)
+            got = op.solve(b, m_s, n_triples, x0, 1e-9, rtol, 5000, fp.lipschitz)
+            assert got.iterations == ref.iterations > 5
+            assert got.matvecs == ref.matvecs and got.converged == ref.converged
+            assert np.allclose(got.x, ref.x, rtol=0, atol=1e-13)
+            assert np.isclose(got.residual, ref.residual, rtol=1e-12, atol=0)
+
+
+def test_friction_step_bound_holds_on_traceless_stresses():
+    """lambda_max(P A2 P) <= ``lipschitz`` (16 in 3D, P the projection onto traceless diagonal
+    triples; 8 in 2D) on grids with walls and solids, and the bound is nearly reached."""
+    import scipy.sparse.linalg as sla
+    for shape in [(16, 12), (9, 8, 10)]:
+        fp, *_ = _friction_case(shape, 0)
+        G = fp.matrix.astype(float)
+        A = (G.T @ G).tocsr()
+        n3 = fp.packing.sizes[0] if len(shape) == 3 else 0
+
+        def PAP(v):
+            v = np.array(v, dtype=float).ravel()
+            if n3:
+                t = v[:n3].reshape(3, -1)
+                t -= t.mean(axis=0)
+            w = A @ v
+            if n3:
+                t = w[:n3].reshape(3, -1)
+                t -= t.mean(axis=0)
+            return w
+        op = sla.LinearOperator(A.shape, matvec=PAP, dtype=float)
+        lam = float(sla.eigsh(op, k=1, which="LA", tol=1e-8)[0][0])
+        assert lam <= fp.lipschitz
+        assert lam >= 0.9 * fp.lipschitz

@@ -48,12 +48,17 @@ def test_packed_operators_symmetric(mask):
 
 
 def test_norm_bounds_hold(mask):
+    """The solvers' step bounds: ||A1|| for the pressure, and lambda_max of A2 on the subspace
+    the friction iterates live in (traceless diagonal triples in 3D: the projection onto the
+    friction set with infinite bounds)."""
     rng = np.random.default_rng(4)
-    for prob, bound in ((PressureProblem(mask), PressureProblem(mask).norm_A),
-                        (FrictionProblem(mask), FrictionProblem(mask).lipschitz)):
-        x = rng.standard_normal(prob.packing.size)
+    friction = FrictionProblem(mask)
+    onto_subspace = friction.projector(np.full(friction.packing.size, np.inf))
+    for prob, bound, P in ((PressureProblem(mask), PressureProblem(mask).norm_A, lambda v: v),
+                           (friction, friction.lipschitz, onto_subspace)):
+        x = P(rng.standard_normal(prob.packing.size))
         for _ in range(400):
-            x = prob.apply_A(x)
+            x = P(prob.apply_A(x))
             x /= np.linalg.norm(x)
         assert np.vdot(x, prob.apply_A(x)) <= bound
 
