@@ -383,8 +383,8 @@ def step(model: Model, state: State, dt: float) -> StepStats:
         v_new.append(va)
     dv_faces = [v_new[a] - fields.velocity[a] for a in range(grid.dim)]
     x_local = state.x - region.origin
-    v_pic = transfer.gather_face_vector(grid, x_local, v_new)
-    v_flip = state.v + transfer.gather_face_vector(grid, x_local, dv_faces)
+    v_pic, dv_particle = transfer.gather_face_vectors(grid, x_local, v_new, dv_faces)
+    v_flip = state.v + dv_particle
     r = s.flip_ratio
     state.v = r * v_flip + (1 - r) * v_pic
     x_before, before = state.x.copy(), [b.copy() for b in bodies]

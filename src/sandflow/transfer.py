@@ -159,3 +159,14 @@ def gather(grid: Grid, pos: np.ndarray, fields, face_axis: int | None = None) ->
 def gather_face_vector(grid: Grid, pos: np.ndarray, face_fields: list[np.ndarray]) -> np.ndarray:
     """Interpolate a face-staggered vector field (one array per axis) to particles: (N, d)."""
     return np.stack([gather(grid, pos, face_fields[a], a) for a in range(grid.dim)], axis=1)
+
+
+def gather_face_vectors(grid: Grid, pos: np.ndarray, *face_vectors: list[np.ndarray]):
+    """``gather_face_vector`` of several face-staggered vector fields at once (each particle's
+    weights computed once per axis): a tuple of (N, d) arrays."""
+    out = [np.empty((len(pos), grid.dim)) for _ in face_vectors]
+    for a in range(grid.dim):
+        values = gather(grid, pos, [fv[a] for fv in face_vectors], a)
+        for k, o in enumerate(out):
+            o[:, a] = values[:, k]
+    return tuple(out)

@@ -38,3 +38,16 @@ def test_gather_linear_field_exact_in_interior():
                                    indexing="ij"), -1)
         field = pts @ coef + 0.7
         assert np.allclose(gather(grid, x, field, a), x @ coef + 0.7)
+
+
+def test_gather_face_vectors_is_gather_face_vector_per_field():
+    from sandflow.transfer import gather_face_vector, gather_face_vectors
+    rng = np.random.default_rng(3)
+    for shape in [(6, 5), (4, 5, 3)]:
+        grid = Grid(shape, 0.1)
+        pos = rng.random((200, len(shape))) * np.array(grid.size)
+        fields = [[rng.standard_normal(grid.face_shape(a)) for a in range(grid.dim)]
+                  for _ in range(2)]
+        got = gather_face_vectors(grid, pos, *fields)
+        for g, f in zip(got, fields):
+            assert np.array_equal(g, gather_face_vector(grid, pos, f))
