@@ -408,3 +408,15 @@ def csr_transpose_apply(indptr, indices, data, y, n_cols):
             for k in range(indptr[r], indptr[r + 1]):
                 out[indices[k]] += data[k] * y[r]
     return out
+
+
+@nb.njit(cache=True)
+def pressure_apply_flat(vec, shape, c0, c1, c2, walls):
+    """``pressure_apply_2d`` / ``_3d`` with the face classes flattened (1D, C order) and the grid
+    shape as a tuple of 3 (nz = 0 for 2D), so that one compiled solver (``qp_kernels.
+    mprgp_pressure``) serves both dimensions."""
+    nx, ny, nz = shape
+    if nz == 0:
+        return pressure_apply_2d(vec, c0.reshape((nx + 1, ny)), c1.reshape((nx, ny + 1)), walls)
+    return pressure_apply_3d(vec, c0.reshape((nx + 1, ny, nz)), c1.reshape((nx, ny + 1, nz)),
+                             c2.reshape((nx, ny, nz + 1)), walls)

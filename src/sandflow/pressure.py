@@ -19,7 +19,8 @@ from .grid import SolidMask
 from .kernels import face_classes, pressure_apply_2d, pressure_apply_3d
 from .operators import grad, grad_adjoint
 from .packing import Packing
-from .qp import mprgp
+from .qp import QPResult, mprgp
+from .qp_kernels import mprgp_pressure
 
 
 class PressureProblem:
@@ -40,6 +41,12 @@ class PressureProblem:
         # Numba kernel for apply_A (2D / 3D); other dimensions use the NumPy reference
         self._kernel = {2: pressure_apply_2d, 3: pressure_apply_3d}.get(grid.dim)
         self._kernel_args = (*face_classes(mask, walls), walls)
+        # the same for the compiled solver (``qp_kernels.mprgp_pressure``): shape (nx, ny, nz),
+        # nz = 0 in 2D, and the face classes flattened
+        classes = [c.ravel() for c in face_classes(mask, walls)]
+        if grid.dim == 2:
+            classes.append(np.zeros(0, dtype=np.int8))
+        self._flat_args = ((tuple(int(n) for n in grid.shape) + (0,))[:3], *classes, walls)
 
     def unpack(self, vec):
         parts = self.packing.unpack(vec)
@@ -90,6 +97,16 @@ class PressureProblem:
         """A1 vec composed from the NumPy operators (the definition; used by the tests)."""
         return self.grad_adjoint(self.grad(vec))
 
+    def solve_compiled(self, b, x0, tol, max_iter, rtol=0.0) -> QPResult:
+        """``qp.mprgp`` on min 1/2 p^T A1 p + b^T p, lower <= p <= upper, as one compiled loop
+        (``qp_kernels.mprgp_pressure``: the same steps; expansion step 1.9 / norm_A)."""
+        x, it, matvecs, res, tol_used = mprgp_pressure(
+            *self._flat_args, np.ascontiguousarray(b, dtype=np.float64), self.lower, self.upper,
+            np.ascontiguousarray(x0, dtype=np.float64), float(tol), float(rtol), int(max_iter),
+            1.9 / self.norm_A)
+        return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
+                        converged=bool(res <= tol_used))
+
     def rhs(self, phi: np.ndarray, q_known: list[np.ndarray]) -> np.ndarray:
         """b1 = 1 - phi* on cells (phi* predicted with q_known), -flux into the wall on walls."""
         c = -self.grad_adjoint(q_known)
@@ -104,14 +121,17 @@ class PressureProblem:
         an upper bound of lambda_max(A1) (proved in ``CoupledTerm``). rtol: relative tolerance
         of an inexact solve (see ``qp``)."""
         b = self.rhs(phi, q_known)
-        if coupled is None:
-            apply, norm = self.apply_A, self.norm_A
+        if coupled is None and self._kernel is not None:
+            res = self.solve_compiled(b, x0, tol, max_iter, rtol)
         else:
-            def apply(v):
-                return coupled.apply_into(v, self.apply_A(v))
-            norm = self.norm_A + coupled.norm
-        res = mprgp(apply, b, self.lower, self.upper, x0, tol=tol, max_iter=max_iter, rtol=rtol,
-                    norm_A=norm)
+            if coupled is None:
+                apply, norm = self.apply_A, self.norm_A
+            else:
+                def apply(v):
+                    return coupled.apply_into(v, self.apply_A(v))
+                norm = self.norm_A + coupled.norm
+            res = mprgp(apply, b, self.lower, self.upper, x0, tol=tol, max_iter=max_iter,
+                        rtol=rtol, norm_A=norm)
         gp = self.grad(res.x)
         if coupled is not None:
             gp = [g + e for g, e in zip(gp, coupled.faces(gp))]

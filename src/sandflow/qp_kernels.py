@@ -18,7 +18,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .kernels import csr_normal_apply_into
+from .kernels import csr_normal_apply_into, pressure_apply_flat
 
 
 @nb.njit(cache=True, inline="always")
@@ -254,3 +254,97 @@ def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_i
     if not checked:
         res = traceless_residual(x, Ax, b, m, n_triples, work)
     return x, it, it + 1, res, tol
+
+
+# ---- MPRGP on the pressure operator, the whole loop compiled ---------------------------------
+
+@nb.njit(cache=True)
+def _gradient(vec, shape, c0, c1, c2, walls, b):
+    """A1 vec + b."""
+    g = pressure_apply_flat(vec, shape, c0, c1, c2, walls)
+    for i in range(g.size):
+        g[i] += b[i]
+    return g
+
+
+@nb.njit(cache=True)
+def mprgp_pressure(shape, c0, c1, c2, walls, b, lo, hi, x0, tol, rtol, max_iter, abar):
+    """``qp.mprgp`` for A = A1 (``kernels.pressure_apply_flat``: grid shape, flattened face
+    classes, walls), as one compiled loop: the same steps, stopping rule and drift control as
+    ``qp.mprgp`` with expansion step abar. Returns (x, iterations, matvecs, residual, the
+    tolerance used)."""
+    n = b.size
+    x = np.empty(n)
+    for i in range(n):
+        x[i] = _clip(x0[i], lo[i], hi[i])
+    phi = np.empty(n)
+    beta = np.empty(n)
+    g = _gradient(x, shape, c0, c1, c2, walls, b)
+    calls = 1
+    bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
+    tol = max(tol, rtol * res)
+    p = phi.copy()
+    it = 0
+    since_exact = 0
+    exact = True
+    while it < max_iter:
+        if res <= tol:
+            if exact:
+                break
+            g = _gradient(x, shape, c0, c1, c2, walls, b)       # confirm with an exact gradient
+            calls += 1
+            bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
+            p = phi.copy()
+            since_exact = 0
+            exact = True
+            continue
+        it += 1
+        if bb <= pp:
+            if not dot(g, p) > 0.0:         # safeguard: restart CG on the free gradient
+                p = phi.copy()
+            Ap = pressure_apply_flat(p, shape, c0, c1, c2, walls)
+            calls += 1
+            pAp = dot(p, Ap)
+            a_cg = dot(g, p) / pAp if pAp > 0 else np.inf
+            a_f = max_step(x, p, lo, hi)
+            if a_cg <= a_f and np.isfinite(a_cg):        # conjugate gradient step
+                step_and_project(x, a_cg, p, lo, hi)
+                axpy(g, -a_cg, Ap)
+                bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
+                conjugate_direction(phi, dot(phi, Ap) / pAp, p)
+                since_exact += 1
+            elif np.isfinite(a_f):                       # expansion step
+                step_and_project(x, a_f, p, lo, hi)
+                g_half = g - a_f * Ap
+                mprgp_split(x, g_half, lo, hi, abar, phi, beta)
+                step_and_project(x, abar, phi, lo, hi)
+                g = _gradient(x, shape, c0, c1, c2, walls, b)
+                calls += 1
+                bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
+                p = phi.copy()
+                since_exact = 0
+            else:                                        # unbounded below along p
+                break
+        else:                                            # proportioning step
+            Ad = pressure_apply_flat(beta, shape, c0, c1, c2, walls)
+            calls += 1
+            dAd = dot(beta, Ad)
+            a = min(bb / dAd if dAd > 0 else np.inf, max_step(x, beta, lo, hi))
+            if not np.isfinite(a):
+                break
+            step_and_project(x, a, beta, lo, hi)
+            axpy(g, -a, Ad)
+            bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
+            p = phi.copy()
+            since_exact += 1
+        if since_exact >= 50:                            # drift control
+            g = _gradient(x, shape, c0, c1, c2, walls, b)
+            calls += 1
+            bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
+            since_exact = 0
+        exact = since_exact == 0
+    if not exact:
+        g = _gradient(x, shape, c0, c1, c2, walls, b)
+        calls += 1
+        bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
+    return x, it, calls, res, tol

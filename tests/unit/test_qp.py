@@ -329,3 +329,33 @@ def test_mprgp_grid_laplacian(offset, max_expected):
     r3 = mprgp(lap, b, lo, hi, np.zeros(n), tol=1e-8, max_iter=7)
     assert r3.iterations == 7 and not r3.converged
     assert r3.residual == independent_residual(r3.x) > 1e-8
+
+
+def test_compiled_pressure_mprgp_matches_mprgp():
+    """``PressureProblem.solve_compiled`` (the MPRGP loop compiled) takes the steps of
+    ``qp.mprgp`` on the same operator: same iterations, matvecs and solution (2D, 3D, with and
+    without wall unknowns, from a warm start and inexact)."""
+    from sandflow.grid import Grid, SolidMask
+    from sandflow.pressure import PressureProblem
+    rng = np.random.default_rng(11)
+    for shape in [(14, 9), (7, 6, 5)]:
+        grid = Grid(shape, 0.1)
+        solid = np.zeros(shape, bool)
+        solid[0] = True
+        solid[2:4, 1:3] = True
+        mask = SolidMask(grid, solid)
+        for walls in (True, False):
+            prob = PressureProblem(mask, walls=walls)
+            phi = np.where(rng.random(shape) < 0.6, 0.9 + 0.3 * rng.random(shape), 0.0)
+            q = [0.2 * rng.standard_normal(grid.face_shape(a)) * mask.open_face[a]
+                 for a in range(grid.dim)]
+            b = prob.rhs(phi, q)
+            x0 = np.clip(rng.standard_normal(b.size), 0, None)
+            for rtol in (0.0, 0.01):
+                ref = mprgp(prob.apply_A, b, prob.lower, prob.upper, x0, tol=1e-9,
+                            max_iter=5000, rtol=rtol, norm_A=prob.norm_A)
+                got = prob.solve_compiled(b, x0, 1e-9, 5000, rtol)
+                assert got.iterations == ref.iterations > 3
+                assert got.matvecs == ref.matvecs and got.converged == ref.converged
+                assert np.allclose(got.x, ref.x, rtol=0, atol=1e-12)
+                assert np.isclose(got.residual, ref.residual, rtol=1e-9, atol=1e-15)
