@@ -37,6 +37,11 @@ class PressureProblem:
             upper += [np.where(w, np.inf, 0.0) for w in mask.wall_face]
         self.upper = self.packing.pack(upper)
         self.lower = np.zeros(self.packing.size)
+        # the solvers work on the entries that can be non-zero (upper > 0): fixed ones (solid
+        # cells, and the faces of the wall layout that are not walls: most of it) are 0
+        self.variable = np.flatnonzero(self.upper > self.lower)
+        self._lower_v = np.ascontiguousarray(self.lower[self.variable])
+        self._upper_v = np.ascontiguousarray(self.upper[self.variable])
         self.norm_A = 4.0 * grid.dim   # graph Laplacian of maximum degree 2d
         # Numba kernel for apply_A (2D / 3D); other dimensions use the NumPy reference
         self._kernel = {2: pressure_apply_2d, 3: pressure_apply_3d}.get(grid.dim)
@@ -97,15 +102,35 @@ class PressureProblem:
         """A1 vec composed from the NumPy operators (the definition; used by the tests)."""
         return self.grad_adjoint(self.grad(vec))
 
+    def _full(self, x_variable) -> np.ndarray:
+        x = np.zeros(self.packing.size)
+        x[self.variable] = x_variable
+        return x
+
+    def solve_python(self, apply, norm, b, x0, tol, max_iter, rtol=0.0) -> QPResult:
+        """``qp.mprgp`` on min 1/2 p^T A p + b^T p, lower <= p <= upper, over the variable
+        entries only (the fixed ones are 0 at every feasible point, so it is the same problem);
+        apply: the full A (A1, or A1 plus a coupling term), norm: an upper bound of ||A||."""
+        var = self.variable
+
+        def apply_variable(v):
+            return apply(self._full(v))[var]
+        res = mprgp(apply_variable, np.asarray(b)[var], self._lower_v, self._upper_v,
+                    np.asarray(x0)[var], tol=tol, max_iter=max_iter, rtol=rtol, norm_A=norm)
+        return QPResult(x=self._full(res.x), iterations=res.iterations, matvecs=res.matvecs,
+                        residual=res.residual, converged=res.converged)
+
     def solve_compiled(self, b, x0, tol, max_iter, rtol=0.0) -> QPResult:
-        """``qp.mprgp`` on min 1/2 p^T A1 p + b^T p, lower <= p <= upper, as one compiled loop
-        (``qp_kernels.mprgp_pressure``: the same steps; expansion step 1.9 / norm_A)."""
+        """``solve_python`` with A = A1 as one compiled loop (``qp_kernels.mprgp_pressure``: the
+        same steps and iterates; expansion step 1.9 / norm_A)."""
+        var = self.variable
         x, it, matvecs, res, tol_used = mprgp_pressure(
-            *self._flat_args, np.ascontiguousarray(b, dtype=np.float64), self.lower, self.upper,
-            np.ascontiguousarray(x0, dtype=np.float64), float(tol), float(rtol), int(max_iter),
-            1.9 / self.norm_A)
-        return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
-                        converged=bool(res <= tol_used))
+            *self._flat_args, var, self.packing.size,
+            np.ascontiguousarray(np.asarray(b)[var], dtype=np.float64), self._lower_v,
+            self._upper_v, np.ascontiguousarray(np.asarray(x0)[var], dtype=np.float64),
+            float(tol), float(rtol), int(max_iter), 1.9 / self.norm_A)
+        return QPResult(x=self._full(x), iterations=int(it), matvecs=int(matvecs),
+                        residual=float(res), converged=bool(res <= tol_used))
 
     def rhs(self, phi: np.ndarray, q_known: list[np.ndarray]) -> np.ndarray:
         """b1 = 1 - phi* on cells (phi* predicted with q_known), -flux into the wall on walls."""
@@ -130,8 +155,7 @@ class PressureProblem:
                 def apply(v):
                     return coupled.apply_into(v, self.apply_A(v))
                 norm = self.norm_A + coupled.norm
-            res = mprgp(apply, b, self.lower, self.upper, x0, tol=tol, max_iter=max_iter,
-                        rtol=rtol, norm_A=norm)
+            res = self.solve_python(apply, norm, b, x0, tol, max_iter, rtol)
         gp = self.grad(res.x)
         if coupled is not None:
             gp = [g + e for g, e in zip(gp, coupled.faces(gp))]

@@ -333,8 +333,9 @@ def test_mprgp_grid_laplacian(offset, max_expected):
 
 def test_compiled_pressure_mprgp_matches_mprgp():
     """``PressureProblem.solve_compiled`` (the MPRGP loop compiled) takes the steps of
-    ``qp.mprgp`` on the same operator: same iterations, matvecs and solution (2D, 3D, with and
-    without wall unknowns, from a warm start and inexact)."""
+    ``qp.mprgp`` on the same problem (over the variable entries, ``solve_python``): same
+    iterations, matvecs and solution (2D, 3D, with and without wall unknowns, from a warm start
+    and inexact); and leaving the fixed entries out gives the solution of the full problem."""
     from sandflow.grid import Grid, SolidMask
     from sandflow.pressure import PressureProblem
     rng = np.random.default_rng(11)
@@ -352,10 +353,15 @@ def test_compiled_pressure_mprgp_matches_mprgp():
             b = prob.rhs(phi, q)
             x0 = np.clip(rng.standard_normal(b.size), 0, None)
             for rtol in (0.0, 0.01):
-                ref = mprgp(prob.apply_A, b, prob.lower, prob.upper, x0, tol=1e-9,
-                            max_iter=5000, rtol=rtol, norm_A=prob.norm_A)
+                ref = prob.solve_python(prob.apply_A, prob.norm_A, b, x0, 1e-9, 5000, rtol)
                 got = prob.solve_compiled(b, x0, 1e-9, 5000, rtol)
                 assert got.iterations == ref.iterations > 3
                 assert got.matvecs == ref.matvecs and got.converged == ref.converged
                 assert np.allclose(got.x, ref.x, rtol=0, atol=1e-12)
                 assert np.isclose(got.residual, ref.residual, rtol=1e-9, atol=1e-15)
+                assert prob.variable.size < b.size
+            full = mprgp(prob.apply_A, b, prob.lower, prob.upper, x0, tol=1e-11,
+                         max_iter=20000, norm_A=prob.norm_A)
+            got = prob.solve_compiled(b, x0, 1e-11, 20000)
+            assert full.converged and got.converged
+            assert np.allclose(got.x, full.x, rtol=0, atol=1e-8)
