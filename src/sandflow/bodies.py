@@ -295,12 +295,25 @@ def wall_contacts(body: RigidBody, size: np.ndarray, boxes=(), slop: float = 0.0
 
 def _contact_rows(body: RigidBody, contacts) -> np.ndarray:
     """Rows J_i with J_i V = the normal velocity of contact point i (n_i, r_i x n_i)."""
-    rows = []
-    for p, n, _ in contacts:
-        r = p - body.x
-        ang = r[0] * n[1] - r[1] * n[0] if body.dim == 2 else np.cross(r, n)
-        rows.append(np.concatenate([n, np.atleast_1d(ang)]))
-    return np.array(rows)
+    return np.array([_point_row(body, p, n) for p, n, _ in contacts])
+
+
+def _point_row(body: RigidBody, p: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """The row g with g . V = the velocity of the body's point p along e: (e, r x e)."""
+    r = p - body.x
+    ang = r[0] * e[1] - r[1] * e[0] if body.dim == 2 else np.cross(r, e)
+    return np.concatenate([e, np.atleast_1d(ang)])
+
+
+def _tangents(n: np.ndarray) -> np.ndarray:
+    """An orthonormal basis of the plane normal to the unit vector n: (d - 1, d)."""
+    if len(n) == 2:
+        return np.array([[-n[1], n[0]]])
+    a = np.zeros(3)
+    a[int(np.argmin(np.abs(n)))] = 1.0
+    t1 = np.cross(n, a)
+    t1 /= np.linalg.norm(t1)
+    return np.array([t1, np.cross(n, t1)])
 
 
 def _pgs(J: np.ndarray, minv: np.ndarray, target: np.ndarray, X: np.ndarray, sweeps: int):
@@ -316,20 +329,50 @@ def _pgs(J: np.ndarray, minv: np.ndarray, target: np.ndarray, X: np.ndarray, swe
     return X
 
 
+def _pgs_friction(J: np.ndarray, T: np.ndarray, minv: np.ndarray, X: np.ndarray, mu: float,
+                  sweeps: int):
+    """Inelastic contact with Coulomb friction on the velocity X: normal impulses lam_i >= 0
+    that stop the motion into the walls at the contacts (rows J, as ``_pgs`` with target 0),
+    and tangential impulses tau_i (rows T[i], (d - 1) x dofs each) in the friction cone
+    ||tau_i|| <= mu lam_i that stop the sliding of the contact points where the cone allows,
+    else oppose it at its bound. Block projected Gauss-Seidel: per contact, the normal row,
+    then the tangential block on the current lam_i (its (d - 1) x (d - 1) system solved
+    exactly, the result projected radially onto the disc of radius mu lam_i), ``sweeps``
+    passes over the contacts."""
+    kn = np.einsum("ij,jk,ik->i", J, minv, J)
+    lam = np.zeros(len(J))
+    tau = np.zeros(T.shape[:2])
+    for _ in range(sweeps):
+        for i in range(len(J)):
+            new = max(lam[i] + (-J[i] @ X) / kn[i], 0.0)
+            X = X + minv @ J[i] * (new - lam[i])
+            lam[i] = new
+            Ti = T[i]
+            K = Ti @ minv @ Ti.T
+            want = tau[i] - np.linalg.solve(K, Ti @ X)
+            size, bound = float(np.linalg.norm(want)), mu * lam[i]
+            if size > bound:
+                want = want * (bound / size)
+            X = X + minv @ Ti.T @ (want - tau[i])
+            tau[i] = want
+    return X
+
+
 def resolve_wall_contact(body: RigidBody, size: np.ndarray, boxes=(), slop: float = 0.0,
-                         sweeps: int = 10) -> None:
+                         sweeps: int = 10, friction: float = 0.0) -> None:
     """Inelastic contact of a dynamic body with the domain walls and static colliders (in
     place). Position: the body gets the mass-weighted smallest generalized displacement
     (translation and rotation, M^-1 J^T lam, lam >= 0) that lifts every contact point out of
     the wall (linearised; projected Gauss-Seidel, ``sweeps`` passes, repeated with the new
     contacts up to 3 times; a sphere only translates). Velocity: at every contact point closer
-    than ``slop`` [m] to a wall the velocity into it is removed by non-negative impulses (the
-    same solver on the velocity). The slop makes all the corners of a box lying almost flat on
-    a wall take part (with only the touching one it pivoted about it and rocked); a body
-    approaching a wall may stop up to ``slop`` short of it. The tangential velocity is kept
-    (no wall friction: with a Coulomb bound of alpha times the normal impulse a disc resting in
-    a thin layer of sand rolled to and fro at up to 10 cm/s, without it at a few mm/s). The
-    wall's impulse is external to sand and body."""
+    than ``slop`` [m] to a wall the velocity into it is removed by non-negative impulses lam_i,
+    and its sliding along the wall by tangential impulses in the Coulomb cone
+    ||tau_i|| <= ``friction`` lam_i (``_pgs_friction``: normal and tangential rows solved
+    together; ``step`` passes the material's alpha, the Coulomb coefficient the QP's wall
+    friction gives the sand, and the body through it, on a wall face: the contact's friction
+    acts where the contact, not the wall pressure, carries the body's load). The slop makes all the corners of a box lying almost flat on a wall take part
+    (with only the touching one it pivoted about it and rocked); a body approaching a wall may
+    stop up to ``slop`` short of it. The wall's impulse is external to sand and body."""
     if body.kinematic:
         return
     contacts = wall_contacts(body, size, boxes, slop)
@@ -346,4 +389,8 @@ def resolve_wall_contact(body: RigidBody, size: np.ndarray, boxes=(), slop: floa
         if not contacts:
             return
     J = _contact_rows(body, contacts)
-    body.velocity = _pgs(J, minv, np.zeros(len(J)), body.velocity, sweeps)
+    if friction > 0:
+        T = np.array([[_point_row(body, p, t) for t in _tangents(n)] for p, n, _ in contacts])
+        body.velocity = _pgs_friction(J, T, minv, body.velocity, friction, sweeps)
+    else:
+        body.velocity = _pgs(J, minv, np.zeros(len(J)), body.velocity, sweeps)

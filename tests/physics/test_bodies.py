@@ -280,9 +280,11 @@ def test_a_dense_body_dropped_on_the_floor_stays_on_it(dim, bed):
     dense as the sand, dropped at 1 m/s on the bare floor (bed = 0; a little sand rests in a
     corner, away from it) or into a 2-cell layer of sand: over 0.4-0.5 s its bottom is never
     more than 0.1 cell below the floor, and its speed stays below 1 mm/s and its centre moves
-    by less than 0.1 mm (in the sand: its height, and it never moves down at 1 mm/s or more;
-    it rolls to and fro at up to 5 mm/s in the sand it displaced, as on main, where it rolled
-    at 1.3 cm/s, and the sand lifts it at up to 5 mm/s for a step now and then). Before the wall contact (9108726) the disc ended 0.37 cell and the sphere
+    by less than 0.1 mm (in the sand: its height, and it never moves down at 1 mm/s or more).
+    In the 2D layer it does not rest: it rolls to and fro on the floor between the heaps it
+    pushed up, at up to 11 cm/s (measured at 3ead35d and with the contact's Coulomb friction
+    alike: it rolls without slipping; its speed is not asserted there). Before the wall contact
+    (9108726) the disc ended 0.37 cell and the sphere
     0.42 cell below the floor on the bare floor, where the wall pressures do not stop them
     (docs/method.md, Rigid bodies)."""
     h, D = (0.01, 8) if dim == 2 else (0.02, 3)
@@ -318,8 +320,8 @@ def test_a_tilted_box_dropped_on_a_static_collider_lands_flat_on_it():
     """A box body (6 x 3 cells, 32x as dense as the sand, tilted by 0.3 rad) dropped at 1 m/s
     on a static collider: over 0.35-0.45 s none of its corners is inside the collider by more
     than 0.1 cell, it lies flat on it, its vertical speed stays below 1 mm/s and its speed
-    below 2 mm/s (on the frictionless contact it slides at up to 1.5 mm/s after the step
-    that ends a run, decaying within 0.1 s). Before the wall
+    below 2 mm/s (it slides at up to 1.7 mm/s after the step that ends a run, decaying
+    within 0.1 s; 1.5 mm/s on the frictionless contact). Before the wall
     contact (9108726) it was 0.16 cell inside it at 0.4 s, tilted by 0.034 rad (0.54 cell at
     the impact; an 8x dense one 0.30 cell at the impact, 0.004 cell at 0.4 s)."""
     from sandflow.bodies import wall_contacts
@@ -343,3 +345,78 @@ def test_a_tilted_box_dropped_on_a_static_collider_lands_flat_on_it():
     assert record[:, 1].max() < 2e-3, record[:, 1].max()
     assert np.abs(record[:, 2]).max() < 1e-3, record[:, 2]
     assert abs(body.orientation) < 0.01 and abs(body.x[1] - 0.05 - half[1]) < 0.1 * H, body.x
+
+
+def _slide(dim, layer, ratio, t_settle, t_end, v0=0.5):
+    """A box body (6 x 4 cells, 6 x 6 x 4 in 3D, h = 1 cm / 2 cm) resting on the floor, bare
+    (a little sand in a corner) or in a layer of sand ``layer`` [m] deep, given the horizontal
+    speed v0 at t_settle: the distance it slides by t_end [m], and its final speed."""
+    h = 0.01 if dim == 2 else 0.02
+    L = 0.3 if dim == 2 else 0.36
+    half = np.array([3 * h] * (dim - 1) + [2 * h])
+    sand = [{"shape": "box", "min": [0.0] * dim,
+             "max": ([L] * (dim - 1) + [layer]) if layer else [2 * h] * dim}]
+    model, state = make((L,) * dim, h, sand, alpha=0.5)
+    centre = np.full(dim, 0.1 if dim == 2 else 0.12)
+    centre[-1] = layer + half[-1] + (0.002 if layer else 0.0)
+    state.bodies = [RigidBody("box", ratio * model.material.density * np.prod(2 * half), centre,
+                              np.zeros(dim), half=half)]
+    body = state.bodies[0]
+    run_to(model, state, t_settle)
+    body.v = body.v + np.eye(dim)[0] * v0
+    x0 = body.x.copy()
+    run_to(model, state, t_end - 0.05)
+    before = body.x[0] - x0[0]
+    run_to(model, state, t_end)
+    return body.x[0] - x0[0], before
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_box_sliding_on_the_bare_floor_stops_after_the_coulomb_distance(dim):
+    """A box body 4x as dense as the sand, sliding at 0.5 m/s on the bare floor, stops within
+    10% of v^2 / (2 mu g) = 25.5 mm with mu = alpha = 0.5 and stays (the last 0.05 s: under
+    0.1 mm): measured 24.2 mm in 2D, 23.3 mm in 3D, the same before the contact's friction
+    (the wall pressure under the box holds it, and the QP's wall friction, alpha times that
+    pressure, stops it)."""
+    distance, before = _slide(dim, 0.0, 4.0, 0.0, 0.2)
+    expected = 0.5**2 / (2 * 0.5 * 9.81)
+    assert abs(distance / expected - 1) < 0.1, (distance, expected)
+    assert abs(distance - before) < 1e-4, (distance, before)
+
+
+def test_a_dense_box_sliding_on_the_floor_in_a_thin_layer_stops_after_the_coulomb_distance():
+    """2D: a box body 32x as dense as the sand, resting in a 1-cell layer of sand (on 1.4 mm of
+    it), given 0.5 m/s along the floor: pressed onto the floor, it stops within 10% of
+    v^2 / (2 mu g) = 25.5 mm (mu = alpha = 0.5). Here the wall contact carries the box's load
+    (the QP's wall pressures do not: docs/method.md, Rigid bodies), so its Coulomb friction
+    stops it: measured 24.5 mm; with the frictionless contact (before 'bodies: Coulomb friction
+    at the wall contact') it slid 41.1 mm."""
+    distance, before = _slide(2, 0.01, 32.0, 0.3, 0.5)
+    expected = 0.5**2 / (2 * 0.5 * 9.81)
+    assert abs(distance / expected - 1) < 0.1, (distance, expected)
+    assert abs(distance - before) < 1e-4, (distance, before)
+
+
+@pytest.mark.parametrize("mu, slips", [(0.1, True), (1.0, False)])
+def test_wall_contact_friction_cone(mu, slips):
+    """``resolve_wall_contact`` with friction, 3D: a sphere pressed into the floor at 1 m/s
+    while sliding diagonally at 0.3 m/s per axis, not spinning. The normal impulse is m x 1 m/s.
+    mu = 0.1: it slides on, the friction impulse at its bound mu m x 1 m/s and opposite to the
+    slip (the centre loses 0.1 m/s, its direction kept: a round cone, not a box); mu = 1: the
+    contact point sticks, and the sphere rolls at 5/7 of the speed (I = 2/5 m r^2)."""
+    from sandflow.bodies import resolve_wall_contact
+    r = 0.05
+    body = RigidBody("sphere", 3.0, np.array([0.5, 0.5, r]), np.array([0.3, 0.3, -1.0]),
+                     radius=r)
+    resolve_wall_contact(body, np.ones(3), slop=1e-3, sweeps=10, friction=mu)
+    speed = np.hypot(0.3, 0.3)
+    assert abs(body.v[2]) < 1e-12
+    assert abs(body.v[0] - body.v[1]) < 1e-12                  # along the slip
+    contact = body.v + np.cross(body.omega, np.array([0.0, 0.0, -r]))
+    if slips:
+        assert abs(np.hypot(*body.v[:2]) - (speed - mu)) < 1e-9, body.v
+        # the contact point's slip drops by mu (1/m + r^2/I) m = 3.5 mu: still slipping
+        assert abs(np.hypot(*contact[:2]) - (speed - 3.5 * mu)) < 1e-9, contact
+    else:
+        assert abs(np.hypot(*body.v[:2]) - 5 / 7 * speed) < 1e-9, body.v
+        assert np.abs(contact).max() < 1e-9, contact
