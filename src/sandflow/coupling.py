@@ -224,6 +224,12 @@ class CoupledTerm:
         diag = problem.diagonal[touched]
         inert = np.zeros(self.size, dtype=bool)
         inert[touched] = (diag > 0) & (diag - loss + body < INERT_CURVATURE * diag)
+        # an edge on a wall (bounded by the wall's normal stress) carries the wall's friction:
+        # the wall takes the other side of its divergence, so on a body it is a net force
+        mask = problem.mask
+        on_wall = problem.bounds(1.0, np.zeros(mask.grid.shape),
+                                 [w.astype(float) for w in mask.wall_face]) > 0
+        inert &= ~on_wall
         k, n = problem.packing.shapes[0][0], problem.packing.sizes[0]
         if k > 1:       # 3D: a cell's diagonal triple is one feasible set, inert only as a whole
             triple = inert[:n].reshape(k, -1)
@@ -248,7 +254,12 @@ tolerance (spheres_impact_2d: 2980 -> 210 on one solve), and their arbitrary val
 sand smeared into the body through the velocity update. Only for the friction: fixing the
 pressure there too (118 -> 102 pressure iterations per step) zeroed the friction bound of the
 edges on a body's surface (the mean pressure of the 4 cells around them), and a disc resting
-on sand rocked by a cell (test_friction_holds_a_dense_disc_at_rest...)."""
+on sand rocked by a cell (test_friction_holds_a_dense_disc_at_rest...). Never on the edges on
+walls: there the wall takes the other side of the stress's divergence, so on a body lying on
+the wall it is the wall's friction, a net force; its curvature is the body's alone (W ~ 0 on
+the faces the body covers), below the threshold for a heavy body, and fixed to 0 it let a box
+32x as dense as the sand slide on a static collider almost freely (44 mm in 0.2 s from
+0.3 m/s, instead of v^2 / (2 alpha g) = 9.2 mm)."""
 
 
 UPWIND_COURANT = 0.05

@@ -320,8 +320,8 @@ def test_a_tilted_box_dropped_on_a_static_collider_lands_flat_on_it():
     """A box body (6 x 3 cells, 32x as dense as the sand, tilted by 0.3 rad) dropped at 1 m/s
     on a static collider: over 0.35-0.45 s none of its corners is inside the collider by more
     than 0.1 cell, it lies flat on it, its vertical speed stays below 1 mm/s and its speed
-    below 2 mm/s (it slides at up to 1.7 mm/s after the step that ends a run, decaying
-    within 0.1 s; 1.5 mm/s on the frictionless contact). Before the wall
+    below 2 mm/s (it moves at up to 1.1 mm/s after the step that ends a run, decaying
+    within 0.1 s; 1.3-1.8 mm/s on the frictionless contact). Before the wall
     contact (9108726) it was 0.16 cell inside it at 0.4 s, tilted by 0.034 rad (0.54 cell at
     the impact; an 8x dense one 0.30 cell at the impact, 0.004 cell at 0.4 s)."""
     from sandflow.bodies import wall_contacts
@@ -347,7 +347,7 @@ def test_a_tilted_box_dropped_on_a_static_collider_lands_flat_on_it():
     assert abs(body.orientation) < 0.01 and abs(body.x[1] - 0.05 - half[1]) < 0.1 * H, body.x
 
 
-def _slide(dim, layer, ratio, t_settle, t_end, v0=0.5):
+def _slide(dim, layer, ratio, t_settle, t_end, v0=0.5, wait=0.05):
     """A box body (6 x 4 cells, 6 x 6 x 4 in 3D, h = 1 cm / 2 cm) resting on the floor, bare
     (a little sand in a corner) or in a layer of sand ``layer`` [m] deep, given the horizontal
     speed v0 at t_settle: the distance it slides by t_end [m], and its final speed."""
@@ -365,7 +365,7 @@ def _slide(dim, layer, ratio, t_settle, t_end, v0=0.5):
     run_to(model, state, t_settle)
     body.v = body.v + np.eye(dim)[0] * v0
     x0 = body.x.copy()
-    run_to(model, state, t_end - 0.05)
+    run_to(model, state, t_end - wait)
     before = body.x[0] - x0[0]
     run_to(model, state, t_end)
     return body.x[0] - x0[0], before
@@ -389,12 +389,37 @@ def test_a_dense_box_sliding_on_the_floor_in_a_thin_layer_stops_after_the_coulom
     it), given 0.5 m/s along the floor: pressed onto the floor, it stops within 10% of
     v^2 / (2 mu g) = 25.5 mm (mu = alpha = 0.5). Here the wall contact carries the box's load
     (the QP's wall pressures do not: docs/method.md, Rigid bodies), so its Coulomb friction
-    stops it: measured 24.5 mm; with the frictionless contact (before 'bodies: Coulomb friction
-    at the wall contact') it slid 41.1 mm."""
-    distance, before = _slide(2, 0.01, 32.0, 0.3, 0.5)
+    stops it by t = 0.5 s: measured 24.9 mm; with the frictionless contact it slid 51.3 mm
+    (41.1 mm at 3ead35d). Over the next 0.1 s it moves by 0.01 mm (asserted: under 0.05 cell;
+    in other runs the sand it ploughed up pushed it back by up to 0.1 mm)."""
+    distance, before = _slide(2, 0.01, 32.0, 0.3, 0.6, wait=0.1)
     expected = 0.5**2 / (2 * 0.5 * 9.81)
-    assert abs(distance / expected - 1) < 0.1, (distance, expected)
-    assert abs(distance - before) < 1e-4, (distance, before)
+    assert abs(before / expected - 1) < 0.1, (before, expected)
+    assert abs(distance - before) < 0.05 * 0.01, (distance, before)
+
+
+def test_a_dense_box_sliding_on_a_static_collider_stops_after_the_coulomb_distance():
+    """2D: a box body (6 x 3 cells) 32x as dense as the sand, lying on a static collider, given
+    0.3 m/s: it stops within 10% of v^2 / (2 alpha g) = 9.2 mm (measured 8.8 mm). The wall
+    pressure carries its load, and the QP's wall friction stops it, once the friction unknowns
+    on the wall edges under it are not fixed as inert (``CoupledTerm._inert``): their curvature
+    is the heavy body's alone (the sand's share W^2 ~ 0), and fixed to 0 they let it slide
+    44 mm in 0.2 s, still at 0.17 m/s (a 4x dense one stopped in 8.3 mm)."""
+    from sandflow.scene import build, parse_scene
+    data = {"domain": {"size": [0.3, 0.3], "cell_size": H}, "material": {"alpha": 0.5},
+            "time": {"end": 1.0}, "sand": [{"shape": "box", "min": [0, 0], "max": [0.02, 0.02]}],
+            "collider": [{"shape": "box", "min": [0.1, 0.0], "max": [0.3, 0.05]}]}
+    model, state = build(parse_scene(data))
+    half = np.array([0.03, 0.015])
+    state.bodies = [RigidBody("box", 32 * 2000.0 * 4 * half.prod(), np.array([0.16, 0.05 + half[1]]),
+                              np.array([0.3, 0.0]), half=half)]
+    body = state.bodies[0]
+    run_to(model, state, 0.15)
+    before = body.x[0] - 0.16
+    run_to(model, state, 0.2)
+    expected = 0.3**2 / (2 * 0.5 * 9.81)
+    assert abs(before / expected - 1) < 0.1, (before, expected)
+    assert abs(body.x[0] - 0.16 - before) < 1e-4, (body.x[0] - 0.16, before)
 
 
 @pytest.mark.parametrize("mu, slips", [(0.1, True), (1.0, False)])
