@@ -43,8 +43,8 @@ class Material:
         the implemented box |s_ij| <= alpha p gives tan(angle) = alpha / (1 - alpha) for a static
         slope, but flowing sand stops much flatter (piles come out near tan(angle) = alpha and
         level off at 24-31 deg however large alpha is; see docs/method.md, limitations). Angles
-        above the table's last entry (2D, alpha = 0.6: 24.8 deg with the default flip_ratio
-        0.95, 29.0 deg with PIC; 3D: 20.8 and 27.5 deg) cannot be reached and raise a SceneError
+        above the table's last entry (2D, alpha = 0.6: 24.9 deg with the default flip_ratio
+        0.95, 28.7 deg with PIC; 3D: 22.5 and 27.3 deg) cannot be reached and raise a SceneError
         naming the key and the limit of that dimension.
         """
         if flip_ratio is None:
@@ -75,21 +75,22 @@ class Material:
 
 
 PILE_ANGLE_TABLE = {
-    # flip_ratio: (alpha, mean pile angle [deg]) nodes, from validation/friction_angle.py at
-    # commit 1ddff23 (re-measured; the table from 101f883 was up to 1.9 deg off): 3 jitter seeds
-    # per alpha in (0.2, 0.3, 0.4, 0.45, 0.5, 0.6), none pooled. Seed ranges [deg] below.
-    0.0: ((0.0, 0.0), (0.2, 8.58), (0.3, 15.42), (0.4, 23.54), (0.45, 27.05), (0.5, 27.76),
-          (0.6, 28.97)),
-    # 8.4-8.8, 14.3-16.2, 22.8-24.1, 26.7-27.6, 26.5-28.8, 28.8-29.3
-    0.5: ((0.0, 0.0), (0.2, 7.66), (0.3, 15.11), (0.4, 21.73), (0.45, 24.37), (0.5, 26.12),
-          (0.6, 27.04)),
-    # 7.5-7.9, 14.8-15.4, 20.4-22.5, 24.1-24.7, 22.4-28.2, 25.4-28.5
-    0.8: ((0.0, 0.0), (0.2, 6.38), (0.3, 13.74), (0.4, 21.41), (0.45, 22.83), (0.5, 23.87),
-          (0.6, 26.43)),
-    # 6.2-6.5, 13.1-14.1, 21.1-21.7, 21.5-25.1, 20.1-27.2, 25.6-27.9
-    0.95: ((0.0, 0.0), (0.2, 6.01), (0.3, 12.46), (0.4, 19.22), (0.45, 20.42), (0.5, 22.24),
-           (0.6, 24.84)),
-    # 5.7-6.4, 11.5-14.2, 18.8-19.9, 17.9-23.1, 21.1-24.3, 23.2-26.7
+    # flip_ratio: (alpha, mean pile angle [deg]) nodes, from validation/friction_angle.py,
+    # re-measured with friction_tol = 1e-4 (commit d345b60 with the new default; the table
+    # measured at 1e-5, commit 1ddff23, differed from it by at most 1.75 deg, at FLIP 0.95,
+    # alpha 0.4): 3 jitter seeds per alpha in (0.2, 0.3, 0.4, 0.45, 0.5, 0.6); FLIP 0.5 pools
+    # 0.5 and 0.6 (0.55). Seed ranges [deg] below.
+    0.0: ((0.0, 0.0), (0.2, 8.64), (0.3, 15.95), (0.4, 23.14), (0.45, 26.4), (0.5, 27.24),
+          (0.6, 28.67)),
+    # 8.4-8.8, 15.7-16.4, 22.1-24.5, 25.8-27.0, 25.7-28.6, 27.7-29.4
+    0.5: ((0.0, 0.0), (0.2, 7.6), (0.3, 15.34), (0.4, 21.98), (0.45, 25.71), (0.55, 27.89)),
+    # 7.6-7.6, 14.9-15.9, 21.2-22.8, 25.5-26.0, 27.9-28.2, 26.6-28.3
+    0.8: ((0.0, 0.0), (0.2, 6.55), (0.3, 14.0), (0.4, 22.11), (0.45, 23.65), (0.5, 25.2),
+          (0.6, 26.72)),
+    # 6.3-6.9, 13.6-14.5, 21.7-22.4, 20.9-25.1, 23.4-27.1, 25.4-27.7
+    0.95: ((0.0, 0.0), (0.2, 5.96), (0.3, 12.76), (0.4, 17.47), (0.45, 20.2), (0.5, 22.86),
+           (0.6, 24.91)),
+    # 5.8-6.2, 12.6-12.9, 16.4-18.9, 19.3-20.8, 21.0-24.2, 24.2-25.9
 }
 """Measured 2D pile angle vs alpha per flip_ratio (see ``Material.alpha_for_pile_angle``). Above
 alpha = 0.6 the angle barely rises (commit 6a7d848, PIC: 29.0 / 30.7 / 30.6 deg at alpha = 0.7 /
@@ -98,21 +99,21 @@ alpha = 0.6 the angle barely rises (commit 6a7d848, PIC: 29.0 / 30.7 / 30.6 deg 
 
 PILE_ANGLE_TABLE_3D = {
     # flip_ratio: (alpha, mean 3D pile angle [deg]) nodes, from validation/friction_angle.py (3D
-    # part) at commit e6330ed: jitter seeds 0-2 per alpha in (0.2, 0.25, 0.3, 0.4, 0.5, 0.6);
-    # the angle of a run is the mean of its slopes along the grid axes and along the diagonals.
-    # alpha = 0.2 is measured on a 1.2 m floor (PIC) or a 1.6 m one (FLIP), FLIP 0.25 on a 1.2 m
-    # one: on the 0.8 m floor their deposit reaches the walls (friction_angle.wall_confined).
-    # The 0.5 and 0.6 nodes are pooled (0.55): PIC 28.4 and 26.6 deg, FLIP 21.2 and 20.4 deg.
-    # 0.25 was added after the check of friction_angle = 15 with PIC between 0.2 and 0.3 gave
-    # 17.9 deg (alpha 0.2805). Per seed [deg], axes / diagonals:
-    0.0: ((0.0, 0.0), (0.2, 10.46), (0.25, 14.46), (0.3, 16.1), (0.4, 24.99), (0.55, 27.49)),
-    # 9.5 / 11.3, 9.5 / 11.7, 9.5 / 11.3 (0.2); 13.7 / 14.4, 14.6 / 15.4, 13.9 / 14.7 (0.25);
-    # 16.5 / 14.5, 18.9 / 17.7, 15.5 / 13.5 (0.3); 24.6 / 22.4, 25.4 / 23.4, 27.1 / 26.9 (0.4);
-    # 31.7 / 26.8, 31.2 / 26.1, 29.3 / 25.1 (0.5); 25.3 / 26.4, 26.9 / 25.1, 30.0 / 25.9 (0.6)
-    0.95: ((0.0, 0.0), (0.2, 7.38), (0.25, 10.08), (0.3, 13.06), (0.4, 18.61), (0.55, 20.76)),
-    # 5.6 / 9.5, 5.8 / 8.3, 5.8 / 9.2 (0.2); 8.6 / 11.8, 8.6 / 11.6, 8.4 / 11.4 (0.25);
-    # 12.0 / 15.5, 11.1 / 14.0, 11.6 / 14.3 (0.3); 18.9 / 18.5, 18.4 / 18.2, 18.3 / 19.3 (0.4);
-    # 20.0 / 21.4, 23.6 / 22.6, 22.2 / 17.1 (0.5); 25.4 / 24.0, 16.9 / 18.7, 18.6 / 18.6 (0.6)
+    # part), re-measured with friction_tol = 1e-4 (commit d345b60 with the new default; the
+    # table measured at 1e-5, commit e6330ed, differed from it by at most 1.04 deg): jitter seeds
+    # 0-2 per alpha in (0.2, 0.25, 0.3, 0.4, 0.5, 0.6); the angle of a run is the mean of its
+    # slopes along the grid axes and along the diagonals. alpha = 0.2 is measured on a 1.2 m
+    # floor (PIC) or a 1.6 m one (FLIP), FLIP 0.25 on a 1.2 m one: on the 0.8 m floor their
+    # deposit reaches the walls (friction_angle.wall_confined). At 1e-5 the 0.5 and 0.6 nodes
+    # were pooled in both rows (0.55: PIC 27.5, FLIP 20.8 deg). 0.25 was added after the check of
+    # friction_angle = 15 with PIC between 0.2 and 0.3 gave 17.9 deg (alpha 0.2805).
+    # PIC: the 0.5 and 0.6 means differ by less than 0.005 deg (27.29 both), pooled at 0.55 so
+    # that the table stays invertible
+    0.0: ((0.0, 0.0), (0.2, 10.46), (0.25, 14.59), (0.3, 16.42), (0.4, 25.1), (0.55, 27.29)),
+    # seed ranges [deg]: 10.4-10.6, 14.1-15.0, 14.6-18.3, 22.8-26.9, 24.0-29.3, 26.4-27.9
+    0.95: ((0.0, 0.0), (0.2, 7.44), (0.25, 10.05), (0.3, 13.26), (0.4, 18.51), (0.5, 21.13),
+           (0.6, 22.47)),
+    # 7.4-7.5, 9.8-10.2, 12.9-13.7, 18.1-19.0, 19.7-22.9, 18.2-25.0
 }
 """Measured 3D pile angle vs alpha per flip_ratio (see ``Material.alpha_for_pile_angle``, which
 uses it for ``dim = 3``). Released 3D piles: validation/scenes/repose_3d.toml, a 0.32 m x 0.32 m
@@ -126,9 +127,10 @@ axes alone: the box friction set is anisotropic, so a 3D pile is not round (axes
 diagonals by up to 5 deg at alpha = 0.5 with PIC, flatter by up to 4 deg at alpha = 0.2 with
 FLIP 0.95), and a pile the user sets up at any orientation, or round, has flanks facing every
 way; the direction average is the slope such a pile has on average, with either extreme within a
-few degrees. At the same alpha these means lie within +-2.5 deg of the 2D table (the 2D
-calibration's scatter) at every node but one: FLIP 0.95 at alpha = 0.6, 20.4 against 24.8 deg
-(two of three seeds flattened to 17.8 and 18.6 deg). With FLIP 0.95 at alpha >= 0.45 single 3D piles
+few degrees. At the same alpha these means lay within +-2.5 deg of the 2D table (the 2D
+calibration's scatter) at every node but one when measured at friction_tol = 1e-5: FLIP 0.95
+at alpha = 0.6, 20.4 against 24.8 deg (two of three seeds flattened to 17.8 and 18.6 deg; at
+1e-4 the seeds of that node range over 18.2-25.0 deg). With FLIP 0.95 at alpha >= 0.45 single 3D piles
 are erratic: the same seed at commit 4446417 (solver changes since then are rounding-level for
 sand alone) gave 22.6 instead of 17.8 deg at alpha = 0.6, and 20.3 instead of 16.5 deg at
 alpha = 0.449; elsewhere the two commits agree within 1 deg. So FLIP requests above about 19 deg
@@ -144,7 +146,12 @@ class SolverSettings:
     max_dt: upper bound on the time step [s].
     pressure_tol: natural KKT residual of the pressure QP, infinity norm, in volume fraction [-].
     friction_tol: natural KKT residual of the friction QP, infinity norm, in scaled flux
-        (volume fraction x cells per step) [-].
+        (volume fraction x cells per step) [-]. 1e-4: the face flux converges far more slowly
+        than this residual (on a final-pass QP of the 1 m cube collapse the flux is 7.1e-4 from
+        the solution at 1e-4 and still 3.3e-4 at 1e-5, for 5x the iterations), both below the
+        staggered iteration's own change after its last pass (about 5e-3); the validation
+        cases friction_angle, repose and lube2005_collapse gave the same results within their
+        seed scatter at 1e-4 and 1e-5 (docs/method.md, QP solvers).
     max_qp_iterations: cap on iterations of each QP solve.
     staggered_iterations: cap on friction/pressure staggered projections per step.
     staggered_tol: stop the staggered loop when the face flux changes less than this
@@ -165,7 +172,7 @@ class SolverSettings:
     cfl: float = 0.5
     max_dt: float = 1.0 / 60.0
     pressure_tol: float = 1e-5
-    friction_tol: float = 1e-5
+    friction_tol: float = 1e-4
     max_qp_iterations: int = 3000
     staggered_iterations: int = 3
     staggered_tol: float = 1e-5
