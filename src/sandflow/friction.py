@@ -130,14 +130,16 @@ def stress_div_matrix(mask: SolidMask, diag_basis: np.ndarray, packing: Packing)
                          shape=(int(face_offsets[-1]), packing.size))
 
 
-SUPPORT_FRACTION_MAX = 0.3
-"""The friction QP runs on its support (``SupportOperator``) when at most this fraction of the
-unknowns has a positive bound; above it the region's stencil kernel is cheaper. Measured
-(friction s/step, same states, support vs stencil): 2D 256 x 128 collapse, 83% loaded: 0.185
-vs 0.059 (3x slower); 1.6 m cube collapse (benchmarks/compare_newton.py), 25-28% loaded: 1.78
-vs 1.86-2.25; 1 m cube, 14-19% loaded: 0.22 vs 0.54. A sparse product costs 2-7 ns per nonzero
-(3 per unknown in 3D; more when the matrix outgrows the cache) against 2.5-3 ns per unknown for
-the stencil kernel."""
+SUPPORT_FRACTION_MAX = {2: 0.3, 3: 0.4}
+"""Per dimension: the friction QP runs on its support (``SupportOperator``) when at most this
+fraction of the unknowns has a positive bound; above it the region's stencil kernel is cheaper.
+Measured (friction s/step or ms per iteration, same states, support vs stencil): 2D 256 x 128
+collapse, 84% loaded: 0.144 vs 0.048 ms/it (3x slower); collapse_3d_64, 60% loaded: 0.97 vs
+0.69 ms/it; the 2 m cube of benchmarks/compare_newton.py (first 0.2 s), 32-39% loaded: 0.45
+vs 0.50 ms/it; 1.6 m cube, 25-28% loaded: 1.78 vs 1.86-2.25 s/step; 1 m cube, 14-19% loaded:
+0.22 vs 0.54 s/step. A sparse product costs 2-7 ns per nonzero (3 per unknown in 3D; more when
+the matrix outgrows the cache) against 2.5-3 ns per unknown for the stencil kernel; the support
+path's whole loop is compiled (``SupportOperator.solve``)."""
 
 
 class SupportOperator:
@@ -310,7 +312,7 @@ class FrictionProblem:
         positive bound only (``SupportOperator``; same solution, cheaper where the region holds
         air); not used with ``coupled``."""
         m = self.bounds(alpha, p_cell, p_wall)
-        if coupled is None and support and np.count_nonzero(m) <= SUPPORT_FRACTION_MAX * m.size:
+        if coupled is None and support and np.count_nonzero(m) <= SUPPORT_FRACTION_MAX[self.mask.grid.dim] * m.size:
             res = self._solve_on_support(q_p, m, x0, tol, max_iter, rtol)
         else:
             if coupled is None:

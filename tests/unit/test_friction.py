@@ -72,7 +72,7 @@ def test_stress_div_matrix_is_the_operator():
 def test_solve_on_support_equals_solve_over_all_unknowns(monkeypatch):
     """Unknowns of bound 0 are 0 at every feasible point: dropping them changes nothing."""
     import sandflow.friction as friction
-    monkeypatch.setattr(friction, "SUPPORT_FRACTION_MAX", 1.0)     # always on the support
+    monkeypatch.setattr(friction, "SUPPORT_FRACTION_MAX", {2: 1.0, 3: 1.0})   # always on it
     for shape in [(9, 7), (6, 5, 7)]:
         fp, p, p_wall, q_p = _friction_case(shape, 2)
         m = fp.bounds(0.5, p, p_wall)
