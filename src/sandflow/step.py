@@ -125,14 +125,13 @@ def particles_to_grid(model: Model, state: State, region: Region | None = None) 
     grid = region.grid
     unit = model.material.density * grid.cell_volume
     x = state.x - region.origin
-    phi = transfer.scatter(grid, x, state.m) / unit
+    cell_mass, face_mass, face_momentum = transfer.splat(grid, x, state.m, state.v)
+    phi = cell_mass / unit
     phi[region.mask.solid] = 0.0
     face_phi, vel = [], []
-    for a in range(grid.dim):
-        mm = transfer.scatter(grid, x, np.stack([state.m, state.m * state.v[:, a]], 1), a)
-        mass = mm[0]
+    for mass, momentum in zip(face_mass, face_momentum):
         face_phi.append(mass / unit)
-        vel.append(np.where(mass > 0, mm[1] / np.where(mass > 0, mass, 1.0), 0.0))
+        vel.append(np.where(mass > 0, momentum / np.where(mass > 0, mass, 1.0), 0.0))
     return GridFields(phi, face_phi, vel)
 
 

@@ -82,13 +82,23 @@ def _weights(x, inv_h, shape, node, idx, w):
     x0, x1, fx = _axis_stencil(x[0], inv_h, shape[0], node[0])
     y0, y1, fy = _axis_stencil(x[1], inv_h, shape[1], node[1])
     if x.shape[0] == 2:
-        ny = shape[1]
-        idx[0], w[0] = x0 * ny + y0, (1.0 - fx) * (1.0 - fy)
-        idx[1], w[1] = x1 * ny + y0, fx * (1.0 - fy)
-        idx[2], w[2] = x0 * ny + y1, (1.0 - fx) * fy
-        idx[3], w[3] = x1 * ny + y1, fx * fy
-        return 4
+        return _corners_2d(x0, x1, fx, y0, y1, fy, shape, idx, w)
     z0, z1, fz = _axis_stencil(x[2], inv_h, shape[2], node[2])
+    return _corners_3d(x0, x1, fx, y0, y1, fy, z0, z1, fz, shape, idx, w)
+
+
+@nb.njit(cache=True, inline="always")
+def _corners_2d(x0, x1, fx, y0, y1, fy, shape, idx, w):
+    ny = shape[1]
+    idx[0], w[0] = x0 * ny + y0, (1.0 - fx) * (1.0 - fy)
+    idx[1], w[1] = x1 * ny + y0, fx * (1.0 - fy)
+    idx[2], w[2] = x0 * ny + y1, (1.0 - fx) * fy
+    idx[3], w[3] = x1 * ny + y1, fx * fy
+    return 4
+
+
+@nb.njit(cache=True, inline="always")
+def _corners_3d(x0, x1, fx, y0, y1, fy, z0, z1, fz, shape, idx, w):
     ny, nz = shape[1], shape[2]
     c = 0
     for bz in range(2):
@@ -99,6 +109,49 @@ def _weights(x, inv_h, shape, node, idx, w):
             idx[c + 1], w[c + 1] = (x1 * ny + iy) * nz + iz, fx * wy * wz
             c += 2
     return 8
+
+
+@nb.njit(cache=True, inline="always")
+def _layout_corners(stencils, layout, shapes, idx, w):
+    """Corners of layout ``layout`` (0: cells, 1 + a: faces normal to axis a) from the per-axis
+    stencils (lo, hi, f) of the cell-centred (row 0) and node (row 1) samples."""
+    d = stencils.shape[1]
+    k0 = 1 if layout == 1 else 0
+    k1 = 1 if layout == 2 else 0
+    shape = shapes[layout]
+    x0, x1, fx = int(stencils[k0, 0, 0]), int(stencils[k0, 0, 1]), stencils[k0, 0, 2]
+    y0, y1, fy = int(stencils[k1, 1, 0]), int(stencils[k1, 1, 1]), stencils[k1, 1, 2]
+    if d == 2:
+        return _corners_2d(x0, x1, fx, y0, y1, fy, shape, idx, w)
+    k2 = 1 if layout == 3 else 0
+    z0, z1, fz = int(stencils[k2, 2, 0]), int(stencils[k2, 2, 1]), stencils[k2, 2, 2]
+    return _corners_3d(x0, x1, fx, y0, y1, fy, z0, z1, fz, shape, idx, w)
+
+
+@nb.njit(cache=True)
+def splat_kernel(pos, mass, vel, inv_h, shapes, cell_out, face_out):
+    """All of a particle-to-grid transfer in one pass over the particles: cell mass
+    cell_out[cell] += w m, and per axis a face mass and momentum face_out[a, 0 / 1, face] +=
+    w m / w (m v_a) (faces normal to a, C order, padded to the largest face count). The same
+    weights and order of additions as ``scatter_kernel`` per layout, so the same sums."""
+    d = pos.shape[1]
+    stencils = np.empty((2, d, 3))
+    idx = np.empty(8, np.int64)
+    w = np.empty(8)
+    for p in range(pos.shape[0]):
+        for a in range(d):
+            lo, hi, f = _axis_stencil(pos[p, a], inv_h, shapes[0, a], False)
+            stencils[0, a, 0], stencils[0, a, 1], stencils[0, a, 2] = lo, hi, f
+            lo, hi, f = _axis_stencil(pos[p, a], inv_h, shapes[1 + a, a], True)
+            stencils[1, a, 0], stencils[1, a, 1], stencils[1, a, 2] = lo, hi, f
+        m = mass[p]
+        for c in range(_layout_corners(stencils, 0, shapes, idx, w)):
+            cell_out[idx[c]] += w[c] * m
+        for a in range(d):
+            mv = m * vel[p, a]
+            for c in range(_layout_corners(stencils, 1 + a, shapes, idx, w)):
+                face_out[a, 0, idx[c]] += w[c] * m
+                face_out[a, 1, idx[c]] += w[c] * mv
 
 
 @nb.njit(cache=True)
@@ -170,3 +223,19 @@ def gather_face_vectors(grid: Grid, pos: np.ndarray, *face_vectors: list[np.ndar
         for k, o in enumerate(out):
             o[:, a] = values[:, k]
     return tuple(out)
+
+
+def splat(grid: Grid, pos: np.ndarray, mass: np.ndarray, vel: np.ndarray):
+    """Cell mass and, per axis, face mass and face momentum of the particles in one pass
+    (``splat_kernel``): (cell mass array, [face mass per axis], [face momentum per axis]); the
+    same values as ``scatter(grid, pos, mass)`` and ``scatter(grid, pos, [m, m v_a], a)``."""
+    d = grid.dim
+    shapes = np.array([grid.shape] + [grid.face_shape(a) for a in range(d)], np.int64)
+    n_faces = [int(np.prod(grid.face_shape(a))) for a in range(d)]
+    cell = np.zeros(int(np.prod(grid.shape)))
+    faces = np.zeros((d, 2, max(n_faces)))
+    as_f64 = [np.ascontiguousarray(a, dtype=np.float64) for a in (pos, mass, vel)]
+    splat_kernel(*as_f64, 1.0 / grid.cell_size, shapes, cell, faces)
+    mass_f = [faces[a, 0, :n_faces[a]].reshape(grid.face_shape(a)) for a in range(d)]
+    mom_f = [faces[a, 1, :n_faces[a]].reshape(grid.face_shape(a)) for a in range(d)]
+    return cell.reshape(grid.shape), mass_f, mom_f

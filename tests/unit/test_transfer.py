@@ -51,3 +51,19 @@ def test_gather_face_vectors_is_gather_face_vector_per_field():
         got = gather_face_vectors(grid, pos, *fields)
         for g, f in zip(got, fields):
             assert np.array_equal(g, gather_face_vector(grid, pos, f))
+
+
+def test_splat_is_the_separate_scatters():
+    """``transfer.splat`` (cells and every face layout in one pass) gives exactly the sums of
+    ``scatter`` per layout, particles on and outside the walls included."""
+    from sandflow.transfer import splat
+    rng = np.random.default_rng(4)
+    for shape in [(7, 5), (5, 4, 6)]:
+        grid = Grid(shape, 0.1)
+        pos = rng.random((500, len(shape))) * (np.array(grid.size) + 0.2) - 0.1
+        m, v = rng.random(500), rng.standard_normal((500, len(shape)))
+        cell, face_m, face_mv = splat(grid, pos, m, v)
+        assert np.array_equal(cell, scatter(grid, pos, m))
+        for a in range(grid.dim):
+            ref = scatter(grid, pos, np.stack([m, m * v[:, a]], 1), a)
+            assert np.array_equal(face_m[a], ref[0]) and np.array_equal(face_mv[a], ref[1])
