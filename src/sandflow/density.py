@@ -17,7 +17,7 @@ import numpy as np
 
 from .grid import SolidMask, pad_axis, take
 from .pressure import PressureProblem
-from .transfer import gather_face_vectors
+from .transfer import gather_face_vector
 
 
 class DensityCorrection:
@@ -41,7 +41,7 @@ class DensityCorrection:
     def particle_displacement(self, pos, face_disp, max_cells):
         """Interpolated displacement [m], its length clamped to max_cells cells."""
         grid = self.mask.grid
-        dx = gather_face_vectors(grid, pos, face_disp)[0]
+        dx = gather_face_vector(grid, pos, face_disp)
         length = np.linalg.norm(dx, axis=1, keepdims=True)
         scale = np.minimum(1.0, max_cells / np.maximum(length, 1e-300))
         return dx * scale * grid.cell_size

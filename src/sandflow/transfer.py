@@ -128,36 +128,6 @@ def _layout_corners(stencils, layout, shapes, idx, w):
     return _corners_3d(x0, x1, fx, y0, y1, fy, z0, z1, fz, shape, idx, w)
 
 
-@nb.njit(cache=True, inline="always")
-def _particle_stencils(x, inv_h, shapes, stencils):
-    """Per axis the (lo, hi, f) of the cell-centred (row 0) and node (row 1) samples."""
-    for a in range(x.shape[0]):
-        lo, hi, f = _axis_stencil(x[a], inv_h, shapes[0, a], False)
-        stencils[0, a, 0], stencils[0, a, 1], stencils[0, a, 2] = lo, hi, f
-        lo, hi, f = _axis_stencil(x[a], inv_h, shapes[1 + a, a], True)
-        stencils[1, a, 0], stencils[1, a, 1], stencils[1, a, 2] = lo, hi, f
-
-
-@nb.njit(cache=True)
-def gather_faces_kernel(pos, fields, inv_h, shapes):
-    """out[k, p, a] = sum_face w_p(face) fields[a, k, face] over the faces normal to a (each
-    axis's faces C-ordered, padded): ``gather_kernel`` for every face layout in one pass over
-    the particles, with the same weights and order of additions."""
-    d = pos.shape[1]
-    nk = fields.shape[1]
-    out = np.zeros((nk, pos.shape[0], d))
-    stencils = np.empty((2, d, 3))
-    idx = np.empty(8, np.int64)
-    w = np.empty(8)
-    for p in range(pos.shape[0]):
-        _particle_stencils(pos[p], inv_h, shapes, stencils)
-        for a in range(d):
-            for c in range(_layout_corners(stencils, 1 + a, shapes, idx, w)):
-                for k in range(nk):
-                    out[k, p, a] += w[c] * fields[a, k, idx[c]]
-    return out
-
-
 @nb.njit(cache=True)
 def splat_kernel(pos, mass, vel, inv_h, shapes, cell_out, face_out):
     """All of a particle-to-grid transfer in one pass over the particles: cell mass
@@ -169,7 +139,11 @@ def splat_kernel(pos, mass, vel, inv_h, shapes, cell_out, face_out):
     idx = np.empty(8, np.int64)
     w = np.empty(8)
     for p in range(pos.shape[0]):
-        _particle_stencils(pos[p], inv_h, shapes, stencils)
+        for a in range(d):
+            lo, hi, f = _axis_stencil(pos[p, a], inv_h, shapes[0, a], False)
+            stencils[0, a, 0], stencils[0, a, 1], stencils[0, a, 2] = lo, hi, f
+            lo, hi, f = _axis_stencil(pos[p, a], inv_h, shapes[1 + a, a], True)
+            stencils[1, a, 0], stencils[1, a, 1], stencils[1, a, 2] = lo, hi, f
         m = mass[p]
         for c in range(_layout_corners(stencils, 0, shapes, idx, w)):
             cell_out[idx[c]] += w[c] * m
@@ -240,22 +214,14 @@ def gather_face_vector(grid: Grid, pos: np.ndarray, face_fields: list[np.ndarray
     return np.stack([gather(grid, pos, face_fields[a], a) for a in range(grid.dim)], axis=1)
 
 
-def _layout_shapes(grid: Grid) -> np.ndarray:
-    """Rows: the cell shape, then the face shape of each axis (``splat_kernel``'s layouts)."""
-    return np.array([grid.shape] + [grid.face_shape(a) for a in range(grid.dim)], np.int64)
-
-
 def gather_face_vectors(grid: Grid, pos: np.ndarray, *face_vectors: list[np.ndarray]):
-    """``gather_face_vector`` of several face-staggered vector fields at once, in one pass over
-    the particles (``gather_faces_kernel``; the same values): a tuple of (N, d) arrays."""
-    d = grid.dim
-    n_faces = [int(np.prod(grid.face_shape(a))) for a in range(d)]
-    fields = np.zeros((d, len(face_vectors), max(n_faces)))
-    for k, fv in enumerate(face_vectors):
-        for a in range(d):
-            fields[a, k, :n_faces[a]] = np.asarray(fv[a], dtype=np.float64).ravel()
-    out = gather_faces_kernel(np.ascontiguousarray(pos, dtype=np.float64), fields,
-                              1.0 / grid.cell_size, _layout_shapes(grid))
+    """``gather_face_vector`` of several face-staggered vector fields at once (each particle's
+    weights computed once per axis): a tuple of (N, d) arrays."""
+    out = [np.empty((len(pos), grid.dim)) for _ in face_vectors]
+    for a in range(grid.dim):
+        values = gather(grid, pos, [fv[a] for fv in face_vectors], a)
+        for k, o in enumerate(out):
+            o[:, a] = values[:, k]
     return tuple(out)
 
 
@@ -264,7 +230,7 @@ def splat(grid: Grid, pos: np.ndarray, mass: np.ndarray, vel: np.ndarray):
     (``splat_kernel``): (cell mass array, [face mass per axis], [face momentum per axis]); the
     same values as ``scatter(grid, pos, mass)`` and ``scatter(grid, pos, [m, m v_a], a)``."""
     d = grid.dim
-    shapes = _layout_shapes(grid)
+    shapes = np.array([grid.shape] + [grid.face_shape(a) for a in range(d)], np.int64)
     n_faces = [int(np.prod(grid.face_shape(a))) for a in range(d)]
     cell = np.zeros(int(np.prod(grid.shape)))
     faces = np.zeros((d, 2, max(n_faces)))
