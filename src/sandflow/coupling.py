@@ -403,6 +403,37 @@ class Coupling:
             share = np.maximum(denom, face_phi / self.W[axis])
         return np.where(covered, share, denom)
 
+    def gather(self, pos: np.ndarray, *face_vectors) -> tuple:
+        """``transfer.gather_face_vectors`` of the face fields ``face_vectors`` to the particles
+        at ``pos`` (region coordinates), each face weighted by the sand's share of the
+        friction energy on it, (1 - sum of the dynamic bodies' phi_s,f)^2, and the weights
+        normalised (a particle whose weights all but vanish, inside a body, gets the plain
+        interpolation).
+
+        Why: the QPs see the sand on a face a dynamic body covers only through its open share
+        W (the pressure's flux W q, the friction's energy weight W^2), so its velocity change
+        (h/dt) f / phi_donor there is set only as far as that share needs, and where W ~ 0 not
+        at all: f then takes whatever values the stresses inside the body have. In 3D those
+        reached 3 m/s (130 cells/s) on the bottom faces of a sphere at rest, 10 cells/s on faces
+        a tenth open; the grains next to it, which interpolate these faces, were carried along
+        its surface away from under it, and the sphere sank into the room they left at ~1
+        cell/s (docs/method.md, Rigid bodies). Weighted by W the faces a tenth open still
+        moved it at 0.2 cell/s; by W^2, 0.02. Faces of kinematic bodies keep their weight
+        (``sand_share`` caps the sand's share there)."""
+        from .transfer import gather_face_vectors
+        plain = gather_face_vectors(self.grid, pos, *face_vectors)
+        if not any(not b.kinematic for b in self.bodies):
+            return plain
+        weight = []
+        for a in range(self.grid.dim):
+            dyn = self.solid_face[a] - (0.0 if self._kin_face is None else self._kin_face[a])
+            weight.append(np.ascontiguousarray(np.clip(1.0 - dyn, 0.0, 1.0) ** 2))
+        weighted = [[w * f for w, f in zip(weight, fv)] for fv in face_vectors]
+        *num, den = gather_face_vectors(self.grid, pos, *weighted, weight)
+        ok = den > 1e-3
+        safe = np.where(ok, den, 1.0)
+        return tuple(np.where(ok, n / safe, p) for n, p in zip(num, plain))
+
     # ------------------------------------------------------------------ operators
     # kind: "s" (friction rows, B_s = B) or "p" (pressure rows, B_p)
     def _bt(self, parts, faces, kind) -> np.ndarray:

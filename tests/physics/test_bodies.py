@@ -64,6 +64,34 @@ def test_3d_sphere_floats_at_archimedes_depth():
     assert abs(np.mean(depths) - 0.5) < H / (2 * r), depths
 
 
+def test_3d_dense_sphere_resting_in_a_bed_does_not_creep():
+    """3D, alpha = 0.5, h = 2.5 cm, a bed 14 x 14 x 8 cells: a sphere 6 cells across and 4x as
+    dense as the sand, let go at rest 2 mm above the surface, has settled by t = 0.3 s; over
+    the next 0.3 s its centre moves by less than 0.1 cell and never strays further than that.
+
+    Measured (jitter seeds 0 / 1 / 2): it rests with its bottom 1.9 cells below the surface and
+    moves by at most 0.040 / 0.029 / 0.011 cell (the sand far from it creeps at 0.003 cell/s).
+    Before ``Coupling.gather`` it kept sinking at 0.75-0.94 cell/s (0.33-0.36 cell over the
+    window, its bottom 3 cells deep at 0.3 s): the grains next to it were carried away from
+    under it along its surface by the velocities of faces it covers, which the QPs leave
+    undetermined."""
+    h, D, ratio = 0.025, 6, 4.0
+    r, L, bed = D * h / 2, 14 * h, 8 * h
+    model, state = make((L, L, bed + 2 * r + 2 * h), h,
+                        [{"shape": "box", "min": [0, 0, 0], "max": [L, L, bed]}], alpha=0.5)
+    mass = model.material.density * ratio * 4.0 / 3.0 * np.pi * r**3
+    state.bodies = [RigidBody("sphere", mass, np.array([L / 2, L / 2, bed + r + 0.002]),
+                              np.zeros(3), radius=r)]
+    body = state.bodies[0]
+    run_to(model, state, 0.3)
+    x0 = body.x.copy()
+    path = []
+    run_to(model, state, 0.6, on_step=lambda *a: path.append(body.x.copy()))
+    excursion = np.abs(np.array(path) - x0).max(axis=0) / h
+    assert body.x[2] - r > bed - 2 * r, body.x          # held up by the sand, not on the floor
+    assert excursion.max() < 0.1, excursion
+
+
 def test_frictionless_heavy_disc_sinks():
     model, state = _disc_on_bed(2.0, alpha=0.0)
     run_to(model, state, 1.5)
