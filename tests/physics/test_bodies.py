@@ -306,8 +306,9 @@ def test_a_disc_dropped_on_a_disc_stays_on_it():
 def test_a_dense_body_dropped_on_the_floor_stays_on_it(dim, bed):
     """A disc (2D, 8 cells across, h = 1 cm) or sphere (3D, 3 cells across, h = 2 cm) 8x as
     dense as the sand, dropped at 1 m/s on the bare floor (bed = 0; a little sand rests in a
-    corner, away from it) or into a 2-cell layer of sand: over 0.4-0.5 s its bottom is never
-    more than 0.1 cell below the floor, and its speed stays below 1 mm/s and its centre moves
+    corner, away from it) or into a 2-cell layer of sand: over 0.4-0.5 s (in the layer 0.9-1.0
+    s: the 2D disc squeezes the layer out from under it until about 0.75 s since
+    ``Coupling.gather``, 0.4 s before) its bottom is never more than 0.1 cell below the floor, and its speed stays below 1 mm/s and its centre moves
     by less than 0.1 mm (in the sand: its height, and it never moves down at 1 mm/s or more).
     In the 2D layer it does not rest: it rolls to and fro on the floor between the heaps it
     pushed up, at up to 11 cm/s (measured at 3ead35d and with the contact's Coulomb friction
@@ -328,11 +329,13 @@ def test_a_dense_body_dropped_on_the_floor_stays_on_it(dim, bed):
     v = np.zeros(dim)
     v[-1] = -1.0
     state.bodies = [RigidBody("sphere", 8 * model.material.density * volume, centre, v, radius=r)]
-    run_to(model, state, 0.4)
+    # in the layer it first squeezes the sand out from under it (on the floor by about 0.75 s)
+    start = 0.9 if bed else 0.4
+    run_to(model, state, start)
     body = state.bodies[0]
     x0 = body.x.copy()
     record = []
-    run_to(model, state, 0.5, on_step=lambda *a: record.append(
+    run_to(model, state, start + 0.1, on_step=lambda *a: record.append(
         ((body.x[-1] - r) / h, np.linalg.norm(body.v), body.v[-1])))
     record = np.array(record)
     assert record[:, 0].min() > -0.1, record[:, 0].min()
