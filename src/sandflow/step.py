@@ -184,9 +184,14 @@ def time_step(model: Model, state: State, remaining: float) -> float:
     if state.bodies and g > 0:      # see BODY_GRAVITY_CFL
         dt = min(dt, np.sqrt(BODY_GRAVITY_CFL * model.grid.cell_size / g))
     dt = min(dt, s.max_dt, remaining)
-    # avoid a sliver of a step before a frame boundary
-    if remaining - dt < 0.05 * dt:
-        dt = remaining
+    # no sliver of a step before a frame boundary: the last two steps are made equal. The QP
+    # tolerances are per step (scaled flux), so a step much shorter than its neighbours turns
+    # the same residual into a much larger velocity error (h/dt): in scenes/collapse_2d.toml a
+    # 0.15 ms step after 2.15 ms ones threw grains 5 cm up at friction_tol 1e-4
+    if remaining - dt < 0.05 * dt:          # the last step may be up to 5% longer
+        return remaining
+    if remaining < 2.0 * dt:                 # the last two steps equal, not a step and a sliver
+        return 0.5 * remaining
     return dt
 
 

@@ -122,3 +122,34 @@ def test_active_region_gives_the_whole_domain_solution(dim):
     assert cells[1] < 0.5 * cells[0]
     assert np.abs(states[0].x - states[1].x).max() < 1e-3 * 0.02
     assert np.abs(states[0].pressure - states[1].pressure).max() < 1e-3 * np.abs(states[0].pressure).max()
+
+
+def test_collapse_throws_no_grains_up_at_frame_boundaries():
+    """scenes/collapse_2d.toml stepped to its 30 fps frames, as ``sandflow run`` does: the
+    highest grain of the collapsing column never rises by more than one cell from a frame to
+    the next. The QP tolerances are per step, so a sliver step before a frame boundary (0.15
+    ms after 2.15 ms ones) turned the friction residual into a velocity error of ~0.2 m/s:
+    grains were thrown 5 cm up at t = 0.2 s (0.296 -> 0.344 m) before ``time_step`` made the
+    last two steps before a boundary equal. Measured now: it only falls (0.392 ... 0.251 m)."""
+    from sandflow.scene import build, load_scene
+    from sandflow.step import step, time_step
+    model, state = build(load_scene("scenes/collapse_2d.toml"))
+    h = model.grid.cell_size
+    tops = []
+    for k in range(1, 12):
+        while state.t < k / 30 - 1e-9:
+            step(model, state, time_step(model, state, k / 30 - state.t))
+        tops.append(state.x[:, 1].max())
+    assert np.max(np.diff(tops)) < h, np.round(tops, 3)
+
+
+def test_time_step_leaves_no_sliver_before_a_frame():
+    """Between 1.05 and 2 CFL steps before a boundary, the step is half of what remains; within
+    5% of one step, the step reaches the boundary; otherwise the CFL step."""
+    from sandflow.step import time_step
+    model, state = make((0.2, 0.2), 0.01, [{"shape": "box", "min": [0.0, 0.0], "max": [0.1, 0.1]}])
+    state.v[:] = [1.0, 0.0]
+    full = time_step(model, state, 1.0)
+    assert time_step(model, state, 1.5 * full) == pytest.approx(0.75 * full)
+    assert time_step(model, state, 1.04 * full) == pytest.approx(1.04 * full)
+    assert time_step(model, state, 2.5 * full) == pytest.approx(full)
