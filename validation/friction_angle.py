@@ -189,13 +189,15 @@ def _section(cal, checks, flips, alphas, seeds, table_dev):
     L.append("\nWhat this means for a user: `friction_angle` gives the requested slope to about "
              f"+-{TOLERANCE_DEG} deg in 2D at this resolution and for the flip_ratio it was "
              "calibrated with; the scene loader uses the row of the scene's own flip_ratio (PIC "
-             "needs less alpha for the same slope: alpha = 0.4 gives 24.4 deg with PIC, 17.3 deg "
-             "with FLIP 0.95) and, in 3D, the 3D table below. With the default FLIP ratio the "
-             "angle is the one 3 s after the release; the pile is steeper before and keeps "
-             "flattening afterwards (repose section). Not calibrated: other resolutions (alpha = "
-             "0.5, PIC, seed 0: 25.8 / 28.1 / 27.7 deg at h = 0.02 / 0.01 / 0.005, repose "
-             "section), other pile shapes (pouring gives flatter piles than the release at "
-             "alpha <= 0.5).\n")
+             "needs less alpha for the same slope: alpha = 0.4 gives "
+             f"{np.interp(0.4, *zip(*PILE_ANGLE_TABLE[0.0])):.1f} deg with PIC, "
+             f"{np.interp(0.4, *zip(*PILE_ANGLE_TABLE[0.95])):.1f} deg "
+             "with FLIP 0.95 in the table) and, in 3D, the 3D table below. With the default "
+             "FLIP ratio the angle is the one 3 s after the release; the pile is steeper before "
+             "and keeps flattening afterwards (repose section). Not calibrated: other "
+             "resolutions (the repose section's resolution runs, alpha = 0.5, PIC, seed 0, at "
+             "h = 0.02 / 0.01 / 0.005), other pile shapes (pouring gives flatter piles than the "
+             "release at alpha <= 0.5).\n")
     return "\n".join(L)
 
 
