@@ -23,6 +23,12 @@ from .qp import QPResult, mprgp
 from .qp_kernels import mprgp_pressure
 
 
+_NO_COUPLING = (np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2)), np.zeros(0),
+                np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0),
+                np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0), np.zeros(0))
+"""Placeholder arrays of ``coupling.CoupledTerm``'s types for a solve without bodies."""
+
+
 class PressureProblem:
     """The pressure QP on one solid mask (matrix-free, constant coefficients)."""
 
@@ -120,15 +126,23 @@ class PressureProblem:
         return QPResult(x=self._full(res.x), iterations=res.iterations, matvecs=res.matvecs,
                         residual=res.residual, converged=res.converged)
 
-    def solve_compiled(self, b, x0, tol, max_iter, rtol=0.0) -> QPResult:
-        """``solve_python`` with A = A1 as one compiled loop (``qp_kernels.mprgp_pressure``: the
-        same steps and iterates; expansion step 1.9 / norm_A)."""
+    def solve_compiled(self, b, x0, tol, max_iter, rtol=0.0, coupled=None) -> QPResult:
+        """``solve_python`` with A = A1 (plus the coupling term ``coupled``, a
+        ``coupling.CoupledTerm``, when given) as one compiled loop (``qp_kernels.mprgp_pressure``:
+        the same steps and iterates; expansion step 1.9 / (norm_A + coupled.norm))."""
         var = self.variable
+        if coupled is None:
+            cp, norm = _NO_COUPLING, self.norm_A
+        else:
+            cp = (coupled.cols, coupled.coefs, coupled.w, coupled.ptr, coupled.pos, coupled.phi,
+                  coupled.rows, coupled.minv, coupled._y, coupled._z)
+            norm = self.norm_A + coupled.norm
+        shape, c0, c1, c2, walls = self._flat_args
         x, it, matvecs, res, tol_used = mprgp_pressure(
-            *self._flat_args, var, self.packing.size,
+            shape, c0, c1, c2, walls, coupled is not None, cp, var, self.packing.size,
             np.ascontiguousarray(np.asarray(b)[var], dtype=np.float64), self._lower_v,
             self._upper_v, np.ascontiguousarray(np.asarray(x0)[var], dtype=np.float64),
-            float(tol), float(rtol), int(max_iter), 1.9 / self.norm_A)
+            float(tol), float(rtol), int(max_iter), 1.9 / norm)
         return QPResult(x=self._full(x), iterations=int(it), matvecs=int(matvecs),
                         residual=float(res), converged=bool(res <= tol_used))
 
@@ -146,8 +160,8 @@ class PressureProblem:
         an upper bound of lambda_max(A1) (proved in ``CoupledTerm``). rtol: relative tolerance
         of an inexact solve (see ``qp``)."""
         b = self.rhs(phi, q_known)
-        if coupled is None and self._kernel is not None:
-            res = self.solve_compiled(b, x0, tol, max_iter, rtol)
+        if self._kernel is not None:
+            res = self.solve_compiled(b, x0, tol, max_iter, rtol, coupled)
         else:
             if coupled is None:
                 apply, norm = self.apply_A, self.norm_A

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .coupling import _coupled_apply
 from .kernels import csr_normal_apply_into, pressure_apply_flat
 
 
@@ -259,12 +260,17 @@ def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_i
 # ---- MPRGP on the pressure operator, the whole loop compiled ---------------------------------
 
 @nb.njit(cache=True)
-def _apply_compact(v, var, full, shape, c0, c1, c2, walls):
-    """A1 restricted to the entries ``var`` (the others fixed at 0): full[var] = v, then
-    (A1 full)[var]; ``full`` is a scratch vector of the whole layout, 0 outside var."""
+def _apply_compact(v, var, full, shape, c0, c1, c2, walls, coupled, cp):
+    """A1 (plus, when ``coupled``, the bodies' term D^T E D: ``coupling._coupled_apply`` with
+    the arrays ``cp`` of a ``CoupledTerm``) restricted to the entries ``var`` (the others fixed
+    at 0): full[var] = v, then (A full)[var]; ``full`` is a scratch vector of the whole
+    layout, 0 outside var."""
     for k in range(var.size):
         full[var[k]] = v[k]
     out = pressure_apply_flat(full, shape, c0, c1, c2, walls)
+    if coupled:
+        _coupled_apply(full, out, cp[0], cp[1], cp[2], cp[3], cp[4], cp[5], cp[6], cp[7], cp[8],
+                       cp[9])
     res = np.empty(var.size)
     for k in range(var.size):
         res[k] = out[var[k]]
@@ -272,19 +278,20 @@ def _apply_compact(v, var, full, shape, c0, c1, c2, walls):
 
 
 @nb.njit(cache=True)
-def _gradient(x, var, full, shape, c0, c1, c2, walls, b):
-    """A1 x + b on the entries var."""
-    g = _apply_compact(x, var, full, shape, c0, c1, c2, walls)
+def _gradient(x, var, full, shape, c0, c1, c2, walls, coupled, cp, b):
+    """A x + b on the entries var (``_apply_compact``)."""
+    g = _apply_compact(x, var, full, shape, c0, c1, c2, walls, coupled, cp)
     for i in range(g.size):
         g[i] += b[i]
     return g
 
 
 @nb.njit(cache=True)
-def mprgp_pressure(shape, c0, c1, c2, walls, var, n_full, b, lo, hi, x0, tol, rtol, max_iter,
-                   abar):
+def mprgp_pressure(shape, c0, c1, c2, walls, coupled, cp, var, n_full, b, lo, hi, x0, tol, rtol,
+                   max_iter, abar):
     """``qp.mprgp`` for A = A1 (``kernels.pressure_apply_flat``: grid shape, flattened face
-    classes, walls) restricted to the entries ``var`` (the others are fixed at 0 and left out;
+    classes, walls; plus the bodies' coupling term when ``coupled``, see ``_apply_compact``)
+    restricted to the entries ``var`` (the others are fixed at 0 and left out;
     b, lo, hi, x0 are given on var), as one compiled loop: the same steps, stopping rule and
     drift control as ``qp.mprgp`` with expansion step abar on the same restricted problem.
     Returns (x on var, iterations, matvecs, residual, the tolerance used)."""
@@ -295,7 +302,7 @@ def mprgp_pressure(shape, c0, c1, c2, walls, var, n_full, b, lo, hi, x0, tol, rt
         x[i] = _clip(x0[i], lo[i], hi[i])
     phi = np.empty(n)
     beta = np.empty(n)
-    g = _gradient(x, var, full, shape, c0, c1, c2, walls, b)
+    g = _gradient(x, var, full, shape, c0, c1, c2, walls, coupled, cp, b)
     calls = 1
     bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
     tol = max(tol, rtol * res)
@@ -307,7 +314,7 @@ def mprgp_pressure(shape, c0, c1, c2, walls, var, n_full, b, lo, hi, x0, tol, rt
         if res <= tol:
             if exact:
                 break
-            g = _gradient(x, var, full, shape, c0, c1, c2, walls, b)     # confirm
+            g = _gradient(x, var, full, shape, c0, c1, c2, walls, coupled, cp, b)  # confirm
             calls += 1
             bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
             p = phi.copy()
@@ -318,7 +325,7 @@ def mprgp_pressure(shape, c0, c1, c2, walls, var, n_full, b, lo, hi, x0, tol, rt
         if bb <= pp:
             if not dot(g, p) > 0.0:         # safeguard: restart CG on the free gradient
                 p = phi.copy()
-            Ap = _apply_compact(p, var, full, shape, c0, c1, c2, walls)
+            Ap = _apply_compact(p, var, full, shape, c0, c1, c2, walls, coupled, cp)
             calls += 1
             pAp = dot(p, Ap)
             a_cg = dot(g, p) / pAp if pAp > 0 else np.inf
@@ -334,7 +341,7 @@ def mprgp_pressure(shape, c0, c1, c2, walls, var, n_full, b, lo, hi, x0, tol, rt
                 g_half = g - a_f * Ap
                 mprgp_split(x, g_half, lo, hi, abar, phi, beta)
                 step_and_project(x, abar, phi, lo, hi)
-                g = _gradient(x, var, full, shape, c0, c1, c2, walls, b)
+                g = _gradient(x, var, full, shape, c0, c1, c2, walls, coupled, cp, b)
                 calls += 1
                 bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
                 p = phi.copy()
@@ -342,7 +349,7 @@ def mprgp_pressure(shape, c0, c1, c2, walls, var, n_full, b, lo, hi, x0, tol, rt
             else:                                        # unbounded below along p
                 break
         else:                                            # proportioning step
-            Ad = _apply_compact(beta, var, full, shape, c0, c1, c2, walls)
+            Ad = _apply_compact(beta, var, full, shape, c0, c1, c2, walls, coupled, cp)
             calls += 1
             dAd = dot(beta, Ad)
             a = min(bb / dAd if dAd > 0 else np.inf, max_step(x, beta, lo, hi))
@@ -354,13 +361,13 @@ def mprgp_pressure(shape, c0, c1, c2, walls, var, n_full, b, lo, hi, x0, tol, rt
             p = phi.copy()
             since_exact += 1
         if since_exact >= 50:                            # drift control
-            g = _gradient(x, var, full, shape, c0, c1, c2, walls, b)
+            g = _gradient(x, var, full, shape, c0, c1, c2, walls, coupled, cp, b)
             calls += 1
             bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
             since_exact = 0
         exact = since_exact == 0
     if not exact:
-        g = _gradient(x, var, full, shape, c0, c1, c2, walls, b)
+        g = _gradient(x, var, full, shape, c0, c1, c2, walls, coupled, cp, b)
         calls += 1
         bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
     return x, it, calls, res, tol

@@ -185,3 +185,29 @@ def test_lattice_is_the_meshgrid_stack():
                  [np.arange(2), np.arange(3, 6), np.arange(4)]):
         ref = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(axes))
         assert np.array_equal(_lattice(axes), ref) and _lattice(axes).dtype == ref.dtype
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_compiled_coupled_pressure_solve_matches_mprgp(d):
+    """``PressureProblem.solve_compiled`` with a coupling term takes the steps of ``qp.mprgp`` on
+    A1 + D^T E D (``solve_python`` with the term's ``apply_into``): same iterations, matvecs
+    and solution, with and without the inexact stop."""
+    from sandflow.pressure import PressureProblem
+    c = _case(d)
+    prob = PressureProblem(c.mask)
+    term = c.term(prob, "p")
+    rng = np.random.default_rng(8)
+    shape = c.grid.shape
+    phi = np.where(rng.random(shape) < 0.7, 0.9 + 0.3 * rng.random(shape), 0.0)
+    q = [0.2 * rng.standard_normal(c.grid.face_shape(a)) for a in range(d)]
+    b = prob.rhs(phi, q)
+    x0 = np.clip(rng.standard_normal(b.size), 0, None)
+
+    def apply(v):
+        return term.apply_into(v, prob.apply_A(v))
+    for rtol in (0.0, 0.01):
+        ref = prob.solve_python(apply, prob.norm_A + term.norm, b, x0, 1e-9, 5000, rtol)
+        got = prob.solve_compiled(b, x0, 1e-9, 5000, rtol, term)
+        assert got.iterations == ref.iterations > 3
+        assert got.matvecs == ref.matvecs and got.converged == ref.converged
+        assert np.allclose(got.x, ref.x, rtol=0, atol=1e-12)
