@@ -31,20 +31,21 @@ class Material:
 
         Measured on 2D released piles (validation/scenes/repose_2d.toml: a 0.4 m x 0.15 m block,
         h = 0.01 m, 2 x 2 particles per cell, jitter seeds 0-2, default solver settings otherwise,
-        commit 101f883): the mean flank slope once the pile has settled, or 3 s after the release
+        commit e06fa5c): the mean flank slope once the pile has settled, or 3 s after the release
         where it has not (flip_ratio >= 0.8 piles keep relaxing: about 1-3 deg steeper at 1 s,
         several deg flatter by 6 s). ``PILE_ANGLE_TABLE`` holds the means per flip_ratio; the
         inverse is linear in alpha between its nodes and linear in flip_ratio between the rows
         (flip_ratio above 0.95 uses the 0.95 row, uncalibrated). The mean of three seeds lands
-        within +-2.5 deg of the request (validation: friction_angle case); one run scatters by
-        up to +-1 deg below alpha = 0.45 and up to +-4 deg above (FLIP 0.95 is the noisiest).
+        within +-2.5 deg of the request (validation: friction_angle case); the seeds of one
+        node span at most 1.2 deg (before sliver steps at frame boundaries were removed they
+        spanned up to 6 deg, and the piles came out up to 6 deg flatter).
 
         Why it is not a formula: the method text's cone gives tan(angle) = sqrt(3/2) alpha and
         the implemented box |s_ij| <= alpha p gives tan(angle) = alpha / (1 - alpha) for a static
         slope, but flowing sand stops much flatter (piles come out near tan(angle) = alpha and
         level off at 24-31 deg however large alpha is; see docs/method.md, limitations). Angles
-        above the table's last entry (2D, alpha = 0.6: 24.9 deg with the default flip_ratio
-        0.95, 28.7 deg with PIC; 3D: 22.5 and 27.3 deg) cannot be reached and raise a SceneError
+        above the table's last entry (2D: 28.3 deg with the default flip_ratio 0.95, 29.5 deg
+        with PIC; 3D: 27.8 and 29.4 deg) cannot be reached and raise a SceneError
         naming the key and the limit of that dimension.
         """
         if flip_ratio is None:
@@ -75,22 +76,22 @@ class Material:
 
 
 PILE_ANGLE_TABLE = {
-    # flip_ratio: (alpha, mean pile angle [deg]) nodes, from validation/friction_angle.py,
-    # re-measured with friction_tol = 1e-4 (commit d345b60 with the new default; the table
-    # measured at 1e-5, commit 1ddff23, differed from it by at most 1.75 deg, at FLIP 0.95,
-    # alpha 0.4): 3 jitter seeds per alpha in (0.2, 0.3, 0.4, 0.45, 0.5, 0.6); FLIP 0.5 pools
-    # 0.5 and 0.6 (0.55). Seed ranges [deg] below.
-    0.0: ((0.0, 0.0), (0.2, 8.64), (0.3, 15.95), (0.4, 23.14), (0.45, 26.4), (0.5, 27.24),
-          (0.6, 28.67)),
-    # 8.4-8.8, 15.7-16.4, 22.1-24.5, 25.8-27.0, 25.7-28.6, 27.7-29.4
-    0.5: ((0.0, 0.0), (0.2, 7.6), (0.3, 15.34), (0.4, 21.98), (0.45, 25.71), (0.55, 27.89)),
-    # 7.6-7.6, 14.9-15.9, 21.2-22.8, 25.5-26.0, 27.9-28.2, 26.6-28.3
-    0.8: ((0.0, 0.0), (0.2, 6.55), (0.3, 14.0), (0.4, 22.11), (0.45, 23.65), (0.5, 25.2),
-          (0.6, 26.72)),
-    # 6.3-6.9, 13.6-14.5, 21.7-22.4, 20.9-25.1, 23.4-27.1, 25.4-27.7
-    0.95: ((0.0, 0.0), (0.2, 5.96), (0.3, 12.76), (0.4, 17.47), (0.45, 20.2), (0.5, 22.86),
-           (0.6, 24.91)),
-    # 5.8-6.2, 12.6-12.9, 16.4-18.9, 19.3-20.8, 21.0-24.2, 24.2-25.9
+    # flip_ratio: (alpha, mean pile angle [deg]) nodes, from validation/friction_angle.py at
+    # commit e06fa5c (friction_tol 1e-4, and no sliver steps before frame boundaries: with them
+    # piles came out up to 6 deg flatter and scattered 5x more between seeds), 3 jitter seeds per
+    # alpha in (0.2, 0.3, 0.4, 0.45, 0.5, 0.6); FLIP 0.95 pools 0.5 and 0.6 (0.55). Seed ranges
+    # [deg] below.
+    0.0: ((0.0, 0.0), (0.2, 8.61), (0.3, 17.26), (0.4, 25.11), (0.45, 27.39), (0.5, 29.31),
+          (0.6, 29.49)),
+    # 8.6-8.7, 17.2-17.3, 24.8-25.4, 27.3-27.5, 29.0-29.5, 29.4-29.5
+    0.5: ((0.0, 0.0), (0.2, 7.71), (0.3, 16.07), (0.4, 23.84), (0.45, 26.52), (0.5, 28.57),
+          (0.6, 28.87)),
+    # 7.7-7.7, 16.0-16.2, 23.7-24.0, 26.4-26.8, 28.2-28.8, 28.3-29.5
+    0.8: ((0.0, 0.0), (0.2, 6.65), (0.3, 14.95), (0.4, 23.97), (0.45, 26.39), (0.5, 28.05),
+          (0.6, 28.06)),
+    # 6.6-6.7, 14.9-15.0, 23.2-24.5, 25.9-26.8, 27.9-28.2, 27.6-28.4
+    0.95: ((0.0, 0.0), (0.2, 5.94), (0.3, 14.19), (0.4, 23.72), (0.45, 26.46), (0.55, 28.28)),
+    # 5.9-5.9, 14.1-14.4, 23.5-24.1, 26.3-26.7, 28.4-28.5, 27.9-28.3
 }
 """Measured 2D pile angle vs alpha per flip_ratio (see ``Material.alpha_for_pile_angle``). Above
 alpha = 0.6 the angle barely rises (commit 6a7d848, PIC: 29.0 / 30.7 / 30.6 deg at alpha = 0.7 /
@@ -99,21 +100,18 @@ alpha = 0.6 the angle barely rises (commit 6a7d848, PIC: 29.0 / 30.7 / 30.6 deg 
 
 PILE_ANGLE_TABLE_3D = {
     # flip_ratio: (alpha, mean 3D pile angle [deg]) nodes, from validation/friction_angle.py (3D
-    # part), re-measured with friction_tol = 1e-4 (commit d345b60 with the new default; the
-    # table measured at 1e-5, commit e6330ed, differed from it by at most 1.04 deg): jitter seeds
-    # 0-2 per alpha in (0.2, 0.25, 0.3, 0.4, 0.5, 0.6); the angle of a run is the mean of its
-    # slopes along the grid axes and along the diagonals. alpha = 0.2 is measured on a 1.2 m
-    # floor (PIC) or a 1.6 m one (FLIP), FLIP 0.25 on a 1.2 m one: on the 0.8 m floor their
-    # deposit reaches the walls (friction_angle.wall_confined). At 1e-5 the 0.5 and 0.6 nodes
-    # were pooled in both rows (0.55: PIC 27.5, FLIP 20.8 deg). 0.25 was added after the check of
-    # friction_angle = 15 with PIC between 0.2 and 0.3 gave 17.9 deg (alpha 0.2805).
-    # PIC: the 0.5 and 0.6 means differ by less than 0.005 deg (27.29 both), pooled at 0.55 so
-    # that the table stays invertible
-    0.0: ((0.0, 0.0), (0.2, 10.46), (0.25, 14.59), (0.3, 16.42), (0.4, 25.1), (0.55, 27.29)),
-    # seed ranges [deg]: 10.4-10.6, 14.1-15.0, 14.6-18.3, 22.8-26.9, 24.0-29.3, 26.4-27.9
-    0.95: ((0.0, 0.0), (0.2, 7.44), (0.25, 10.05), (0.3, 13.26), (0.4, 18.51), (0.5, 21.13),
-           (0.6, 22.47)),
-    # 7.4-7.5, 9.8-10.2, 12.9-13.7, 18.1-19.0, 19.7-22.9, 18.2-25.0
+    # part) at commit e06fa5c (friction_tol 1e-4, no sliver steps before frame boundaries; see
+    # PILE_ANGLE_TABLE): jitter seeds 0-2 per alpha in (0.2, 0.25, 0.3, 0.4, 0.5, 0.6); the
+    # angle of a run is the mean of its slopes along the grid axes and along the diagonals.
+    # alpha = 0.2 is measured on a 1.2 m floor (PIC) or a 1.6 m one (FLIP), FLIP 0.25 on a
+    # 1.2 m one: on the 0.8 m floor their deposit reaches the walls
+    # (friction_angle.wall_confined). PIC pools 0.5 and 0.6 (0.55). 0.25 was added after the
+    # check of friction_angle = 15 with PIC between 0.2 and 0.3 gave 17.9 deg (alpha 0.2805).
+    0.0: ((0.0, 0.0), (0.2, 10.53), (0.25, 15.4), (0.3, 19.63), (0.4, 27.02), (0.55, 29.43)),
+    # seed ranges [deg]: 10.5-10.6, 15.4-15.4, 19.6-19.6, 27.0-27.1, 29.7-29.8, 29.0-29.3
+    0.95: ((0.0, 0.0), (0.2, 7.08), (0.25, 10.37), (0.3, 14.01), (0.4, 20.9), (0.5, 25.83),
+           (0.6, 27.8)),
+    # 7.0-7.2, 10.3-10.4, 13.8-14.1, 20.9-20.9, 25.7-25.9, 27.5-28.2
 }
 """Measured 3D pile angle vs alpha per flip_ratio (see ``Material.alpha_for_pile_angle``, which
 uses it for ``dim = 3``). Released 3D piles: validation/scenes/repose_3d.toml, a 0.32 m x 0.32 m
