@@ -357,7 +357,7 @@ def _findings(res, aspects, pile):
     ratio_d = {a: _mean(res[(a, H, None)], "runout") / float(lube_runout(a)) for a in fine}
     ratio_p = {a: _mean(res[(a, H, 0.0)], "runout") / float(lube_runout(a)) for a in fine if (a, H, 0.0) in res}
     big = [a for a in fine if a >= 1]
-    F.append("- **Runout with the default settings is too long.** For a >= 1 the default FLIP ratio "
+    F.append("- **Runout with the default settings, against Lube.** For a >= 1 the default FLIP ratio "
              "gives " + ", ".join(f"{ratio_d[a]:.2f}" for a in big) + " times Lube's runout (a = "
              + ", ".join(f"{a:g}" for a in big) + "). With PIC the same columns give "
              + ", ".join(f"{ratio_p[a]:.2f}" for a in big if a in ratio_p) + " times, i.e. "
