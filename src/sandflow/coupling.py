@@ -236,10 +236,15 @@ class CoupledTerm:
             triple[...] = triple.all(axis=0)
         return inert
 
+    def kernel_arrays(self) -> tuple:
+        """The arguments of ``_coupled_apply`` after (v, out), for compiled solvers that apply
+        the term inside their loop (``qp_kernels.mprgp_pressure``)."""
+        return (self.cols, self.coefs, self.w, self.ptr, self.pos, self.phi, self.rows,
+                self.minv, self._y, self._z)
+
     def apply_into(self, v: np.ndarray, out: np.ndarray) -> np.ndarray:
         """out += D^T E D v (v, out: packed, C-contiguous float64); returns out."""
-        _coupled_apply(v, out, self.cols, self.coefs, self.w, self.ptr, self.pos, self.phi,
-                       self.rows, self.minv, self._y, self._z)
+        _coupled_apply(v, out, *self.kernel_arrays())
         return out
 
 

@@ -312,7 +312,8 @@ class FrictionProblem:
         positive bound only (``SupportOperator``; same solution, cheaper where the region holds
         air); not used with ``coupled``."""
         m = self.bounds(alpha, p_cell, p_wall)
-        if coupled is None and support and np.count_nonzero(m) <= SUPPORT_FRACTION_MAX[self.mask.grid.dim] * m.size:
+        few_loaded = np.count_nonzero(m) <= SUPPORT_FRACTION_MAX[self.mask.grid.dim] * m.size
+        if coupled is None and support and few_loaded:
             res = self._solve_on_support(q_p, m, x0, tol, max_iter, rtol)
         else:
             if coupled is None:

@@ -54,7 +54,7 @@ class PressureProblem:
         self._kernel_args = (*face_classes(mask, walls), walls)
         # the same for the compiled solver (``qp_kernels.mprgp_pressure``): shape (nx, ny, nz),
         # nz = 0 in 2D, and the face classes flattened
-        classes = [c.ravel() for c in face_classes(mask, walls)]
+        classes = [c.ravel() for c in self._kernel_args[:-1]]
         if grid.dim == 2:
             classes.append(np.zeros(0, dtype=np.int8))
         self._flat_args = ((tuple(int(n) for n in grid.shape) + (0,))[:3], *classes, walls)
@@ -134,8 +134,7 @@ class PressureProblem:
         if coupled is None:
             cp, norm = _NO_COUPLING, self.norm_A
         else:
-            cp = (coupled.cols, coupled.coefs, coupled.w, coupled.ptr, coupled.pos, coupled.phi,
-                  coupled.rows, coupled.minv, coupled._y, coupled._z)
+            cp = coupled.kernel_arrays()
             norm = self.norm_A + coupled.norm
         shape, c0, c1, c2, walls = self._flat_args
         x, it, matvecs, res, tol_used = mprgp_pressure(

@@ -388,9 +388,10 @@ def step(model: Model, state: State, dt: float) -> StepStats:
     dv_faces = [v_new[a] - fields.velocity[a] for a in range(grid.dim)]
     x_local = state.x - region.origin
     # with dynamic bodies each face counts by the sand's weight on it (``Coupling.gather``)
-    gather = transfer.gather_face_vectors if coupling is None else coupling.gather
-    v_pic, dv_particle = (gather(grid, x_local, v_new, dv_faces) if coupling is None else
-                          gather(x_local, v_new, dv_faces))
+    if coupling is None:
+        v_pic, dv_particle = transfer.gather_face_vectors(grid, x_local, v_new, dv_faces)
+    else:
+        v_pic, dv_particle = coupling.gather(x_local, v_new, dv_faces)
     v_flip = state.v + dv_particle
     r = s.flip_ratio
     state.v = r * v_flip + (1 - r) * v_pic
