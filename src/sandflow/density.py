@@ -20,15 +20,29 @@ from .pressure import PressureProblem
 from .transfer import gather_face_vector
 
 
+def occupied(phi, phi_solid):
+    """Occupied volume fraction of cells that bodies cover in part, as the pressure QP counts it:
+    phi + phi_s, but where that exceeds 1 with phi <= 1 (the splatted sand smeared into a body)
+    the overlap is tolerated, not corrected: min(phi + phi_s, max(phi, 1))."""
+    return np.minimum(phi + phi_solid, np.maximum(phi, 1.0))
+
+
 class DensityCorrection:
     def __init__(self, mask: SolidMask):
         self.mask = mask
         self.problem = PressureProblem(mask, walls=False)
 
-    def face_displacement(self, phi, y0, tol, max_iter):
-        """Solve for y; return (QPResult, face displacements [cells])."""
-        res, q = self.problem.solve(phi, [np.zeros(self.mask.grid.face_shape(a))
-                                          for a in range(self.mask.grid.dim)],
+    def face_displacement(self, phi, y0, tol, max_iter, phi_solid=None):
+        """Solve for y; return (QPResult, face displacements [cells]).
+
+        With bodies (their cell fraction ``phi_solid``) the constraint counts their volume,
+        ``occupied`` - div q <= 1, as the pressure QP does: the correction finds no room in the
+        share of a cell that a body fills. (The flux may still pass through a body's cells, so
+        sand can still be displaced into it: where the flux leaves a cell holding no sand the
+        particles cannot follow; see docs/method.md, Density correction.)"""
+        room = phi if phi_solid is None else occupied(phi, phi_solid)
+        res, q = self.problem.solve(room, [np.zeros(self.mask.grid.face_shape(a))
+                                           for a in range(self.mask.grid.dim)],
                                     y0, tol, max_iter)
         disp = []
         for a in range(self.mask.grid.dim):

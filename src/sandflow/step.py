@@ -214,7 +214,7 @@ class StepStats:
 
 
 def correct_density(model: Model, region: Region, state: State, fields: GridFields,
-                    stats: StepStats) -> GridFields:
+                    stats: StepStats, coupling: Coupling | None = None) -> GridFields:
     s = model.settings
     fluid_phi = fields.phi[region.mask.fluid_cell]
     stats.max_phi = float(fluid_phi.max()) if fluid_phi.size else 0.0
@@ -223,8 +223,9 @@ def correct_density(model: Model, region: Region, state: State, fields: GridFiel
     full = (np.zeros(model.grid.shape) if state.density_potential is None
             else state.density_potential)
     y0 = region.crop([full], [()])[0].ravel()
-    res, face_disp = region.density.face_displacement(fields.phi, y0, s.density_tol_solve,
-                                                      s.max_qp_iterations)
+    res, face_disp = region.density.face_displacement(
+        fields.phi, y0, s.density_tol_solve, s.max_qp_iterations,
+        None if coupling is None else coupling.phi_solid)
     state.density_potential = region.paste([res.x.reshape(region.grid.shape)], [()],
                                            [model.grid.shape])[0]
     stats.density_iterations, stats.density_residual = res.iterations, res.residual
@@ -353,16 +354,16 @@ def step(model: Model, state: State, dt: float) -> StepStats:
     stats.region_cells = int(np.prod(grid.shape))
     fields = particles_to_grid(model, state, region)
     stats.times["transfer"] += time.perf_counter() - t0
+    bodies = state.bodies + model.kinematic_bodies(state.t, dt, region)
+    coupling = (Coupling(grid, mask, region.origin, bodies, dt, model.material.density,
+                         model.gravity) if bodies else None)
     t0 = time.perf_counter()
-    fields = correct_density(model, region, state, fields, stats)
+    fields = correct_density(model, region, state, fields, stats, coupling)
     stats.times["density"] += time.perf_counter() - t0
 
     has_mass = [fp > 0 for fp in fields.face_phi]
     vstar = [np.where(has_mass[a], fields.velocity[a] + dt * model.gravity[a], 0.0)
              for a in range(grid.dim)]
-    bodies = state.bodies + model.kinematic_bodies(state.t, dt, region)
-    coupling = (Coupling(grid, mask, region.origin, bodies, dt, model.material.density,
-                         model.gravity) if bodies else None)
     impulse, donor, body_dv = solve_stresses(model, region, state, fields, vstar, dt, stats,
                                              coupling)
     # the sand's velocity changes by (h/dt) f / phi_donor also in partly covered faces: the
