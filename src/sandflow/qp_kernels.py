@@ -19,7 +19,8 @@ import numba as nb
 import numpy as np
 
 from .coupling import _coupled_apply
-from .kernels import csr_normal_apply_into, pressure_apply_flat
+from .kernels import (csr_normal_apply_into, friction_apply_2d, friction_apply_3d,
+                      pressure_apply_flat)
 
 
 @nb.njit(cache=True, inline="always")
@@ -215,22 +216,57 @@ def dot(a, b):
     return s
 
 
-# ---- restarted FISTA on a sparse normal matrix, the whole loop compiled ----------------------
+# ---- restarted FISTA on the friction operator, the whole loop compiled -----------------------
 
 @nb.njit(cache=True)
-def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_iter,
-             check_every):
-    """``qp.apgd`` for A = G^T G (G in CSR form: indptr, indices, data) over the traceless-box
-    set of bound m with n_triples triples (n_triples = 0: the box |x_i| <= m_i), as one compiled
-    loop: the same iterates and stopping rule as ``qp.apgd`` with step inv_L (restart on
-    (y - x_{k+1}) . (x_{k+1} - x_k) > 0; the natural residual ||x - P(x - (A x + b))||_inf is
-    tested every check_every iterations, stop when <= max(tol, rtol x the residual at P(x0))).
+def friction_apply_flat(x, shape, c0, c1, c2):
+    """A2 x (``kernels.friction_apply_2d`` / ``_3d``, a new array) with the face classes
+    flattened (1D, C order) and the grid shape as a tuple of 3 (nz = 0 in 2D), so that one
+    compiled solver (``apgd_friction``) serves both dimensions."""
+    nx, ny, nz = shape
+    if nz == 0:
+        return friction_apply_2d(x, c0.reshape((nx + 1, ny)), c1.reshape((nx, ny + 1)))
+    return friction_apply_3d(x, c0.reshape((nx + 1, ny, nz)), c1.reshape((nx, ny + 1, nz)),
+                             c2.reshape((nx, ny, nz + 1)))
+
+
+@nb.njit(cache=True)
+def _friction_operator(x, out, indptr, indices, data, shape, c0, c1, c2, coupled, cp):
+    """A x for ``apgd_friction``'s operator: A = G^T G for the CSR matrix G (indptr, indices,
+    data) when indptr is not empty, computed into ``out`` (which must not be x), else A = A2 by
+    the stencil (``friction_apply_flat``, a new array: copying it into ``out``, a Numba slice
+    assignment, cost twice the product, 105 against 55 us on 51,776 unknowns); when
+    ``coupled``, plus the bodies' term D^T E D (``coupling._coupled_apply`` with the arrays
+    ``cp`` of a ``CoupledTerm``). Returns the array holding A x."""
+    if indptr.size > 0:
+        csr_normal_apply_into(indptr, indices, data, x, out)
+    else:
+        out = friction_apply_flat(x, shape, c0, c1, c2)
+    if coupled:
+        _coupled_apply(x, out, cp[0], cp[1], cp[2], cp[3], cp[4], cp[5], cp[6], cp[7], cp[8],
+                       cp[9])
+    return out
+
+
+@nb.njit(cache=True)
+def apgd_friction(indptr, indices, data, shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0,
+                  inv_L, tol, rtol, max_iter, check_every):
+    """``qp.apgd`` on min 1/2 x^T A x + b^T x over the traceless-box set of bound m with n_triples
+    triples (n_triples = 0: the box |x_i| <= m_i), A given as in ``_friction_operator``
+    (G^T G for a CSR G, or the stencil A2 on the grid ``shape`` with flattened face classes
+    c0, c1, c2; plus the coupling term D^T E D when ``coupled``), as one compiled loop: the
+    same iterates and stopping rule as ``qp.apgd`` with step inv_L. With y_0 = x_0 = P(x0), t_0 = 1:
+        x_{k+1} = P(y_k - (A y_k + b) inv_L),
+        restart (t = 1, y_{k+1} = x_{k+1}) when (y_k - x_{k+1}) . (x_{k+1} - x_k) > 0, else
+        t' = (1 + sqrt(1 + 4 t^2)) / 2, y_{k+1} = x_{k+1} + (t - 1) / t' (x_{k+1} - x_k)
+    (``fista_momentum``; A y by the same combination, one product per iteration); the natural
+    residual r(x) = ||x - P(x - (A x + b))||_inf is tested every check_every iterations, stop
+    when r <= max(tol, rtol r(x_0)) or after max_iter iterations.
     Returns (x, iterations, matvecs, residual, the tolerance used)."""
     n = b.size
     x = np.empty(n)
     project_traceless_into(x0, m, n_triples, x)
-    Ax = np.empty(n)
-    csr_normal_apply_into(indptr, indices, data, x, Ax)
+    Ax = _friction_operator(x, np.empty(n), indptr, indices, data, shape, c0, c1, c2, coupled, cp)
     work = np.empty(n)
     res = traceless_residual(x, Ax, b, m, n_triples, work)
     tol = max(tol, rtol * res)
@@ -245,7 +281,7 @@ def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_i
     while res > tol and it < max_iter:
         it += 1
         traceless_gradient_step(y, Ay, b, inv_L, m, n_triples, xn)
-        csr_normal_apply_into(indptr, indices, data, xn, Axn)
+        Axn = _friction_operator(xn, Axn, indptr, indices, data, shape, c0, c1, c2, coupled, cp)
         t = fista_momentum(x, Ax, xn, Axn, y, Ay, t)
         x, xn = xn, x
         Ax, Axn = Axn, Ax
@@ -255,6 +291,34 @@ def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_i
     if not checked:
         res = traceless_residual(x, Ax, b, m, n_triples, work)
     return x, it, it + 1, res, tol
+
+
+NO_COUPLING = (np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2)), np.zeros(0),
+               np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0),
+               np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0), np.zeros(0))
+"""Placeholder arrays of ``coupling.CoupledTerm.kernel_arrays``'s types for a solve without
+bodies."""
+
+_NO_CSR = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
+_NO_GRID = ((0, 0, 0), np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int8),
+            np.zeros(0, dtype=np.int8))
+
+
+def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_iter,
+             check_every):
+    """``apgd_friction`` for A = G^T G (G in CSR form: indptr, indices, data)
+    without coupling: ``qp.apgd``'s iterates over the traceless-box set of bound m.
+    Returns (x, iterations, matvecs, residual, the tolerance used)."""
+    return apgd_friction(indptr, indices, data, *_NO_GRID, False, NO_COUPLING, b, m, n_triples,
+                         x0, inv_L, tol, rtol, max_iter, check_every)
+
+
+def apgd_stencil(shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, tol, rtol,
+                 max_iter, check_every):
+    """``apgd_friction`` for A = A2 by the stencil (plus the coupling term ``cp`` when
+    ``coupled``). Returns (x, iterations, matvecs, residual, the tolerance used)."""
+    return apgd_friction(*_NO_CSR, shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L,
+                         tol, rtol, max_iter, check_every)
 
 
 # ---- MPRGP on the pressure operator, the whole loop compiled ---------------------------------
