@@ -33,7 +33,8 @@ from .kernels import csr_normal_apply, csr_transpose_apply, face_classes, fricti
 from .operators import stress_div, stress_div_adjoint
 from .packing import Packing
 from .qp import BoxProjector, QPResult, apgd
-from .qp_kernels import apgd_csr, project_traceless_into, traceless_gradient_step, traceless_residual
+from .qp_kernels import (apgd_csr, apgd_stencil, project_traceless_into, traceless_gradient_step,
+                         traceless_residual)
 
 
 def project_traceless_box(y, m):
@@ -211,6 +212,12 @@ class FrictionProblem:
         # Numba kernel for apply_A (only the open/closed distinction of the faces matters)
         self._kernel = friction_apply_2d if d == 2 else friction_apply_3d
         self._kernel_args = tuple(face_classes(mask))
+        # the same for the compiled solver (``qp_kernels.apgd_stencil``): shape (nx, ny, nz),
+        # nz = 0 in 2D, and the face classes flattened
+        classes = [c.ravel() for c in self._kernel_args]
+        if d == 2:
+            classes.append(np.zeros(0, dtype=np.int8))
+        self._flat_args = ((tuple(int(n) for n in grid.shape) + (0,))[:3], *classes)
         self._matrix = None
 
     @property
@@ -301,7 +308,7 @@ class FrictionProblem:
         return TracelessBoxProjector(m, self.packing.sizes[0] // 3 if n_cells is None else n_cells)
 
     def solve(self, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, coupled=None, rtol=0.0,
-              support=True):
+              support=True, compiled=True):
         """Returns (QPResult, face flux q = q_p + D2 s) (without the coupling's share in q).
 
         coupled: optional rigid-body coupling term (``coupling.CoupledTerm``, kind "s"): its
@@ -310,11 +317,15 @@ class FrictionProblem:
         it marks inert (inside bodies, acting on no sand) are fixed to 0. rtol: relative
         tolerance of an inexact solve (see ``qp``). support: solve over the unknowns of
         positive bound only (``SupportOperator``; same solution, cheaper where the region holds
-        air); not used with ``coupled``."""
+        air); not used with ``coupled``. compiled: with ``coupled``, run ``qp.apgd``'s loop
+        compiled (``solve_coupled``; the same iterates), else the Python ``qp.apgd``."""
         m = self.bounds(alpha, p_cell, p_wall)
         few_loaded = np.count_nonzero(m) <= SUPPORT_FRACTION_MAX[self.mask.grid.dim] * m.size
         if coupled is None and support and few_loaded:
             res = self._solve_on_support(q_p, m, x0, tol, max_iter, rtol)
+        elif coupled is not None and compiled:
+            m[coupled.inert] = 0.0
+            res = self.solve_coupled(self.div_adjoint(q_p), m, x0, tol, rtol, max_iter, coupled)
         else:
             if coupled is None:
                 apply, lipschitz = self.apply_A, self.lipschitz
@@ -328,6 +339,29 @@ class FrictionProblem:
                        max_iter=max_iter, rtol=rtol, lipschitz=lipschitz)
         ds = self.div(res.x)
         return res, [a + b_ for a, b_ in zip(q_p, ds)]
+
+    def solve_coupled(self, b, m, x0, tol, rtol, max_iter, coupled, check_every=5) -> QPResult:
+        """``qp.apgd`` on min 1/2 x^T (A2 + D^T E D) x + b^T x over all packed unknowns, feasible
+        set of bound m (``projector(m)``: in 3D every cell's diagonal triple traceless), step
+        1 / (lipschitz + coupled.norm), A2 by the stencil kernel and D^T E D by ``coupled``'s
+        (a ``coupling.CoupledTerm``), as one compiled loop (``qp_kernels.apgd_stencil``: the same
+        products and iterates as the Python loop with ``coupled.apply_into(v, apply_A(v))``).
+
+        The stencil rather than the CSR normal product of ``matrix``: on the 9 coupled QPs of 3
+        steps of ``bodies_3d`` (51,776 unknowns, 35% loaded, 1,560 iterations) 0.22 ms per
+        iteration against 0.44 (the Python loop: 0.24). Most of an iteration is the vector work
+        shared with ``qp.apgd`` (projection, momentum, residual: 65 + 65 + 100 / 5 us against
+        70 us for the product with the coupling term), so compiling the loop saves only its
+        Python overhead."""
+        n_triples = self.packing.sizes[0] // 3 if self.mask.grid.dim == 3 else 0
+        x, it, matvecs, res, tol_used = apgd_stencil(
+            *self._flat_args, True, coupled.kernel_arrays(),
+            np.ascontiguousarray(b, dtype=np.float64), np.ascontiguousarray(m, dtype=np.float64),
+            n_triples, np.ascontiguousarray(x0, dtype=np.float64),
+            1.0 / (self.lipschitz + coupled.norm), float(tol), float(rtol), int(max_iter),
+            int(check_every))
+        return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
+                        converged=bool(res <= tol_used))
 
     def _solve_on_support(self, q_p, m, x0, tol, max_iter, rtol) -> QPResult:
         """The QP over the unknowns of positive bound only (``SupportOperator``; b_S = G_S^T q_p);

@@ -1,5 +1,6 @@
 """Friction feasible set: exact projection onto {sum = 0, |s_i| <= m}; edge bounds at walls."""
 import numpy as np
+import pytest
 from scipy.optimize import minimize
 
 from sandflow.friction import edge_pressure, project_traceless_box
@@ -160,3 +161,76 @@ def test_friction_step_bound_holds_on_traceless_stresses():
         lam = float(sla.eigsh(op, k=1, which="LA", tol=1e-8)[0][0])
         assert lam <= fp.lipschitz
         assert lam >= 0.9 * fp.lipschitz
+
+
+def _captured_coupled_qps(d):
+    """The friction QPs (arguments of ``FrictionProblem.solve``) of two steps of a small scene
+    with a dense sphere half sunk in a sand bed, alpha = 0.5: the coupled solves of the
+    staggered passes, inexact (rtol > 0) and final (the first has no load yet: p = 0)."""
+    from sandflow.bodies import RigidBody
+    from sandflow.friction import FrictionProblem
+    from sandflow.scene import build, parse_scene
+    from sandflow.step import step, time_step
+    h, r = 0.01, 0.025
+    size = (0.16, 0.1) if d == 2 else (0.1, 0.1, 0.1)
+    bed = 0.05
+    hi = list(size[:-1]) + [bed]
+    model, state = build(parse_scene({
+        "domain": {"size": list(size), "cell_size": h}, "material": {"alpha": 0.5},
+        "time": {"end": 1.0}, "sand": [{"shape": "box", "min": [0.0] * d, "max": hi}]}))
+    centre = np.array([s / 2 for s in size[:-1]] + [bed])
+    mass = model.material.density * 3.0 * (np.pi * r * r if d == 2 else 4 / 3 * np.pi * r**3)
+    state.bodies = [RigidBody("sphere", mass, centre, np.zeros(d), radius=r)]
+    calls = []
+    solve = FrictionProblem.solve
+
+    def record(self, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, coupled=None, rtol=0.0,
+               **kw):
+        if coupled is not None:
+            calls.append((self, [q.copy() for q in q_p], alpha, p_cell.copy(),
+                          [p.copy() for p in p_wall], np.array(x0, copy=True), tol, max_iter,
+                          coupled, rtol))
+        return solve(self, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, coupled, rtol, **kw)
+    FrictionProblem.solve = record
+    try:
+        for _ in range(2):
+            step(model, state, time_step(model, state, 1.0))
+    finally:
+        FrictionProblem.solve = solve
+    return calls
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_compiled_coupled_friction_solve_matches_apgd(d, monkeypatch):
+    """With a coupling term, ``FrictionProblem.solve`` (compiled: ``solve_coupled``, the whole
+    FISTA loop in ``qp_kernels.apgd_friction``) takes the iterates of the Python ``qp.apgd`` on
+    A2 + D^T E D (``compiled=False``): same iterations, matvecs, residual and solution, on the
+    QPs a step of a scene with a body in sand poses (inexact and final passes)."""
+    import sandflow.friction as friction
+    # the first pass has p = 0 (no load, nothing to solve): left out
+    calls = [c for c in _captured_coupled_qps(d) if c[3].any()]
+    assert len(calls) >= 4
+    assert any(c[-1] > 0 for c in calls) and any(c[-1] == 0 for c in calls)
+    python_runs = []
+    apgd = friction.apgd
+
+    def counted(*a, **kw):
+        python_runs.append(1)
+        return apgd(*a, **kw)
+    monkeypatch.setattr(friction, "apgd", counted)
+    for fp, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, term, rtol in calls:
+        assert term.norm > 0 and term.inert.any() and not term.inert.all()
+        args = (q_p, alpha, p_cell, p_wall, x0, tol, max_iter, term, rtol)
+        before = len(python_runs)
+        got, q_got = fp.solve(*args)
+        assert len(python_runs) == before                  # no Python loop on this path
+        ref, q_ref = fp.solve(*args, compiled=False)
+        assert len(python_runs) == before + 1
+        assert got.iterations == ref.iterations > 5
+        assert got.matvecs == ref.matvecs and got.converged == ref.converged
+        scale = np.abs(ref.x).max()
+        assert scale > 0
+        assert np.allclose(got.x, ref.x, rtol=0, atol=1e-12 * scale)
+        assert np.isclose(got.residual, ref.residual, rtol=1e-12, atol=0)
+        for a, b in zip(q_got, q_ref):
+            assert np.allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max())
