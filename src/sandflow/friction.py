@@ -349,10 +349,11 @@ class FrictionProblem:
 
         The stencil rather than the CSR normal product of ``matrix``: on the 9 coupled QPs of 3
         steps of ``bodies_3d`` (51,776 unknowns, 35% loaded, 1,560 iterations) 0.22 ms per
-        iteration against 0.44 (the Python loop: 0.24). Most of an iteration is the vector work
-        shared with ``qp.apgd`` (projection, momentum, residual: 65 + 65 + 100 / 5 us against
-        70 us for the product with the coupling term), so compiling the loop saves only its
-        Python overhead."""
+        iteration against 0.44 (the Python loop: 0.24); on those of ``spheres_impact_2d``
+        (1,220 iterations) 24 us against 71 (Python: 29). Most of a 3D iteration is the vector
+        work shared with ``qp.apgd`` (projection, momentum, residual: 65 + 65 + 100 / 5 us
+        against 70 us for the product with the coupling term), so compiling the loop saves
+        little more than its Python overhead."""
         n_triples = self.packing.sizes[0] // 3 if self.mask.grid.dim == 3 else 0
         x, it, matvecs, res, tol_used = apgd_stencil(
             *self._flat_args, True, coupled.kernel_arrays(),

@@ -249,6 +249,15 @@ def _friction_operator(x, out, indptr, indices, data, shape, c0, c1, c2, coupled
 
 
 @nb.njit(cache=True)
+def _residual(x, Ax, b, box, lo, m, n_triples, work):
+    """The natural residual ||x - P(x - (A x + b))||_inf: ``box_residual`` on [lo, m] when
+    ``box`` (n_triples = 0, lo = -m), else ``traceless_residual``."""
+    if box:
+        return box_residual(x, Ax, b, lo, m)
+    return traceless_residual(x, Ax, b, m, n_triples, work)
+
+
+@nb.njit(cache=True)
 def apgd_friction(indptr, indices, data, shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0,
                   inv_L, tol, rtol, max_iter, check_every):
     """``qp.apgd`` on min 1/2 x^T A x + b^T x over the traceless-box set of bound m with n_triples
@@ -266,9 +275,11 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, coupled, cp, b, m, n
     n = b.size
     x = np.empty(n)
     project_traceless_into(x0, m, n_triples, x)
+    box = n_triples == 0      # then the one-pass box steps (``BoxProjector``'s, same arithmetic)
+    lo = -m
     Ax = _friction_operator(x, np.empty(n), indptr, indices, data, shape, c0, c1, c2, coupled, cp)
     work = np.empty(n)
-    res = traceless_residual(x, Ax, b, m, n_triples, work)
+    res = _residual(x, Ax, b, box, lo, m, n_triples, work)
     tol = max(tol, rtol * res)
     y = x.copy()
     Ay = Ax.copy()
@@ -280,16 +291,19 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, coupled, cp, b, m, n
     every = max(check_every, 1)
     while res > tol and it < max_iter:
         it += 1
-        traceless_gradient_step(y, Ay, b, inv_L, m, n_triples, xn)
+        if box:
+            box_gradient_step(y, Ay, b, inv_L, lo, m, xn)
+        else:
+            traceless_gradient_step(y, Ay, b, inv_L, m, n_triples, xn)
         Axn = _friction_operator(xn, Axn, indptr, indices, data, shape, c0, c1, c2, coupled, cp)
         t = fista_momentum(x, Ax, xn, Axn, y, Ay, t)
         x, xn = xn, x
         Ax, Axn = Axn, Ax
         checked = it % every == 0
         if checked:
-            res = traceless_residual(x, Ax, b, m, n_triples, work)
+            res = _residual(x, Ax, b, box, lo, m, n_triples, work)
     if not checked:
-        res = traceless_residual(x, Ax, b, m, n_triples, work)
+        res = _residual(x, Ax, b, box, lo, m, n_triples, work)
     return x, it, it + 1, res, tol
 
 
