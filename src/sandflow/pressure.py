@@ -20,13 +20,7 @@ from .kernels import face_classes, pressure_apply_2d, pressure_apply_3d
 from .operators import grad, grad_adjoint
 from .packing import Packing
 from .qp import QPResult, mprgp
-from .qp_kernels import mprgp_pressure
-
-
-_NO_COUPLING = (np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2)), np.zeros(0),
-                np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0),
-                np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0), np.zeros(0))
-"""Placeholder arrays of ``coupling.CoupledTerm``'s types for a solve without bodies."""
+from .qp_kernels import NO_COUPLING, mprgp_pressure
 
 
 class PressureProblem:
@@ -132,7 +126,7 @@ class PressureProblem:
         the same steps and iterates; expansion step 1.9 / (norm_A + coupled.norm))."""
         var = self.variable
         if coupled is None:
-            cp, norm = _NO_COUPLING, self.norm_A
+            cp, norm = NO_COUPLING, self.norm_A
         else:
             cp = coupled.kernel_arrays()
             norm = self.norm_A + coupled.norm
