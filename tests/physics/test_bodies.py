@@ -92,6 +92,30 @@ def test_3d_dense_sphere_resting_in_a_bed_does_not_creep():
     assert excursion.max() < 0.1, excursion
 
 
+def test_3d_friction_holds_dense_spheres_near_the_surface_a_heavier_one_deeper():
+    """3D, alpha = 0.5, h = 2.5 cm: spheres 6 cells across, 2x and 8x as dense as the sand, let
+    go at rest on the bed, are held up by friction with their centres above the surface minus
+    one diameter (their bottoms far above the floor), and the 8x one rests deeper.
+
+    Measured at t = 0.6 s (jitter seeds 0 / 1 / 2): bottoms 1.61 / 1.61 / 1.60 and 2.60 / 2.63 /
+    2.68 cells below the surface (the floor is 8 cells down). Both still sink slowly then (2x:
+    0.03-0.08 cell/s over 0.6-1.2 s; 8x: 0.05-0.09; docs/method.md, Known limitations)."""
+    h, D = 0.025, 6
+    r, L, bed = D * h / 2, 14 * h, 8 * h
+    depth = {}
+    for ratio in (2.0, 8.0):
+        model, state = make((L, L, bed + 2 * r + 2 * h), h,
+                            [{"shape": "box", "min": [0, 0, 0], "max": [L, L, bed]}], alpha=0.5)
+        mass = model.material.density * ratio * 4.0 / 3.0 * np.pi * r**3
+        state.bodies = [RigidBody("sphere", mass, np.array([L / 2, L / 2, bed + r + 0.002]),
+                                  np.zeros(3), radius=r)]
+        run_to(model, state, 0.6)
+        body = state.bodies[0]
+        assert body.x[2] > bed - 2 * r, (ratio, body.x)
+        depth[ratio] = (bed - (body.x[2] - r)) / h
+    assert depth[8.0] > depth[2.0] + 0.5, depth
+
+
 def test_frictionless_heavy_disc_sinks():
     model, state = _disc_on_bed(2.0, alpha=0.0)
     run_to(model, state, 1.5)
