@@ -329,33 +329,59 @@ def _pgs(J: np.ndarray, minv: np.ndarray, target: np.ndarray, X: np.ndarray, swe
     return X
 
 
-def _pgs_friction(J: np.ndarray, T: np.ndarray, minv: np.ndarray, X: np.ndarray, mu: float,
-                  sweeps: int):
-    """Inelastic contact with Coulomb friction on the velocity X: normal impulses lam_i >= 0
-    that stop the motion into the walls at the contacts (rows J, as ``_pgs`` with target 0),
-    and tangential impulses tau_i (rows T[i], (d - 1) x dofs each) in the friction cone
-    ||tau_i|| <= mu lam_i that stop the sliding of the contact points where the cone allows,
-    else oppose it at its bound. Block projected Gauss-Seidel: per contact, the normal row,
-    then the tangential block on the current lam_i (its (d - 1) x (d - 1) system solved
-    exactly, the result projected radially onto the disc of radius mu lam_i), ``sweeps``
-    passes over the contacts."""
-    kn = np.einsum("ij,jk,ik->i", J, minv, J)
-    lam = np.zeros(len(J))
-    tau = np.zeros(T.shape[:2])
-    for _ in range(sweeps):
-        for i in range(len(J)):
-            new = max(lam[i] + (-J[i] @ X) / kn[i], 0.0)
-            X = X + minv @ J[i] * (new - lam[i])
-            lam[i] = new
-            Ti = T[i]
-            K = Ti @ minv @ Ti.T
-            want = tau[i] - np.linalg.solve(K, Ti @ X)
-            size, bound = float(np.linalg.norm(want)), mu * lam[i]
-            if size > bound:
-                want = want * (bound / size)
-            X = X + minv @ Ti.T @ (want - tau[i])
-            tau[i] = want
-    return X
+def _contact_impulses(J: np.ndarray, T: np.ndarray, minv: np.ndarray, X: np.ndarray, mu: float,
+                      tol: float = 1e-12, cap: int = 5000):
+    """Inelastic contact with Coulomb friction on the generalized velocity X, all contacts
+    solved together to convergence. Returns (the new velocity, normal impulses lam (n,),
+    tangential impulses tau (n, d - 1)).
+
+    Impulses gamma_i = (lam_i, tau_i) act along the rows G_i = (J[i], T[i]) (normal, then the
+    d - 1 tangents): X' = X + M^-1 G^T gamma, contact velocities u = G X' = W gamma + G X with
+    the Delassus matrix W = G M^-1 G^T (a few contacts: at most 3 (d - 1) dofs wide). Sought:
+    the Coulomb conditions at every contact: lam_i >= 0, u_n,i >= 0, lam_i u_n,i = 0 (the
+    motion into the wall stopped, no pull), ||tau_i|| <= mu lam_i, and u_t,i = 0 inside the
+    disc (stick) or tau_i = -mu lam_i u_t,i / ||u_t,i|| on its edge (slip, friction opposite to
+    the sliding after the impulse: maximal dissipation). These are the fixed points of
+    gamma -> P(gamma - s u(gamma)), s = 1 / lambda_max(W), P the Euclidean projection of
+    lam_i onto [0, inf) and of tau_i onto the disc of radius mu lam_i (with the new lam_i):
+    iterated from gamma = 0 with Nesterov's momentum (restarted when it points against the
+    step), all contacts at once (Jacobi-like: no contact is visited first, so symmetric
+    contacts get symmetric impulses; from 0 the iterates have no part in the null space of
+    W, the load shares that do not change the motion, beyond what the projections put there).
+    Stops when the largest change of an impulse in one iteration, max |gamma^(k+1) - gamma^k|
+    (max norm over all components), is at most ``tol`` times max |gamma^(k+1)| (both in the
+    impulse units of G), or after ``cap`` iterations.
+
+    (``_pgs``-style Gauss-Seidel over the contacts, which this replaced, projected each
+    contact's stopping impulse -K^-1 u_t (K = T_i M^-1 T_i^T) radially onto the disc: where K
+    is not isotropic (a box's corners) its friction was not opposite to the slip, and a box
+    sliding obliquely on four corners turned and spun: docs/method.md, Rigid bodies.)"""
+    n, d = len(J), T.shape[1] + 1
+    G = np.concatenate([J[:, None, :], T], axis=1).reshape(n * d, -1)
+    W = G @ minv @ G.T
+    c = G @ X
+    step = 1.0 / max(np.linalg.eigvalsh(W)[-1], 1e-300)
+    gamma = np.zeros((n, d))
+    y, theta = gamma, 1.0
+    for _ in range(cap):
+        z = y - step * (W @ y.ravel() + c).reshape(n, d)
+        lam = np.maximum(z[:, 0], 0.0)
+        tau = z[:, 1:]
+        size = np.linalg.norm(tau, axis=1)
+        tau = tau * np.minimum(1.0, mu * lam / np.maximum(size, 1e-300))[:, None]
+        new = np.column_stack([lam, tau])
+        change = np.abs(new - gamma).max()
+        if change <= tol * np.abs(new).max():
+            gamma = new
+            break
+        if np.sum((y - new) * (new - gamma)) > 0:           # momentum against the step: restart
+            y, theta = new, 1.0
+        else:
+            theta_next = 0.5 * (1 + np.sqrt(1 + 4 * theta * theta))
+            y = new + (theta - 1) / theta_next * (new - gamma)
+            theta = theta_next
+        gamma = new
+    return X + minv @ G.T @ gamma.ravel(), gamma[:, 0], gamma[:, 1:]
 
 
 def resolve_wall_contact(body: RigidBody, size: np.ndarray, boxes=(), slop: float = 0.0,
@@ -367,12 +393,14 @@ def resolve_wall_contact(body: RigidBody, size: np.ndarray, boxes=(), slop: floa
     contacts up to 3 times; a sphere only translates). Velocity: at every contact point closer
     than ``slop`` [m] to a wall the velocity into it is removed by non-negative impulses lam_i,
     and its sliding along the wall by tangential impulses in the Coulomb cone
-    ||tau_i|| <= ``friction`` lam_i (``_pgs_friction``: normal and tangential rows solved
-    together; ``step`` passes the material's alpha, the Coulomb coefficient the QP's wall
-    friction gives the sand, and the body through it, on a wall face: the contact's friction
-    acts where the contact, not the wall pressure, carries the body's load). The slop makes all the corners of a box lying almost flat on a wall take part
-    (with only the touching one it pivoted about it and rocked); a body approaching a wall may
-    stop up to ``slop`` short of it. The wall's impulse is external to sand and body."""
+    ||tau_i|| <= ``friction`` lam_i (``_contact_impulses``: the normal and tangential impulses
+    of all the contacts solved together, to convergence, none visited first; without friction
+    ``_pgs`` with target 0, ``sweeps`` passes). ``step`` passes the material's alpha, the
+    Coulomb coefficient the QP's wall friction gives the sand, and the body through it, on a
+    wall face: the contact's friction acts where the contact, not the wall pressure, carries
+    the body's load. The slop makes all the corners of a box lying almost flat on a wall take
+    part (with only the touching one it pivoted about it and rocked); a body approaching a wall
+    may stop up to ``slop`` short of it. The wall's impulse is external to sand and body."""
     if body.kinematic:
         return
     contacts = wall_contacts(body, size, boxes, slop)
@@ -391,6 +419,6 @@ def resolve_wall_contact(body: RigidBody, size: np.ndarray, boxes=(), slop: floa
     J = _contact_rows(body, contacts)
     if friction > 0:
         T = np.array([[_point_row(body, p, t) for t in _tangents(n)] for p, n, _ in contacts])
-        body.velocity = _pgs_friction(J, T, minv, body.velocity, friction, sweeps)
+        body.velocity = _contact_impulses(J, T, minv, body.velocity, friction)[0]
     else:
         body.velocity = _pgs(J, minv, np.zeros(len(J)), body.velocity, sweeps)

@@ -477,3 +477,68 @@ def test_wall_contact_friction_cone(mu, slips):
     else:
         assert abs(np.hypot(*body.v[:2]) - 5 / 7 * speed) < 1e-9, body.v
         assert np.abs(contact).max() < 1e-9, contact
+
+
+def test_wall_contact_solver_gives_symmetric_contacts_equal_impulses():
+    """``bodies._contact_impulses`` on a hand-built symmetric case, 3D: a body (m = 2 kg,
+    inertia diag(0.01, 0.01, 0.02) kg m^2) touches the floor at 4 points (+-a, +-a) in the
+    horizontal plane of its centre (no moment arm for the friction about a horizontal axis, so
+    no load shifts to the front), pressed in at 0.1 m/s while sliding obliquely at
+    (0.3, 0.2) m/s, mu = 0.5. The 4 points are alike: their normal impulses are equal to 1e-8
+    (relative), they sum to m x 0.1 m/s, and each point's friction impulse is at its bound
+    mu lam_i, opposite to the sliding (to 1e-9 rad): the body keeps its heading and does not
+    spin. With the sequential Gauss-Seidel it replaced the normal impulses were equal here too,
+    but each point's friction was its stopping impulse -K^-1 u_t (K = T_i M^-1 T_i^T, not
+    isotropic off the centre) projected radially onto the disc: 3.8 and 5.2 deg to either side
+    of opposite the slip, the body's heading turned by 0.1 deg."""
+    from sandflow.bodies import _contact_impulses, _point_row, _tangents
+    centre = RigidBody("sphere", 2.0, np.zeros(3), np.zeros(3), radius=0.1)   # rows about 0
+    minv = np.diag(1 / np.array([2.0, 2.0, 2.0, 0.01, 0.01, 0.02]))
+    a, n = 0.05, np.array([0.0, 0.0, 1.0])
+    points = [np.array([sx * a, sy * a, 0.0]) for sx in (-1, 1) for sy in (-1, 1)]
+    J = np.array([_point_row(centre, p, n) for p in points])
+    T = np.array([[_point_row(centre, p, t) for t in _tangents(n)] for p in points])
+    V, lam, tau = _contact_impulses(J, T, minv, np.array([0.3, 0.2, -0.1, 0, 0, 0]), 0.5)
+    assert np.ptp(lam) <= 1e-8 * lam.max(), lam
+    assert abs(lam.sum() - 2.0 * 0.1) < 1e-12, lam
+    force = np.einsum("ikj,ik->ij", T, tau)[:, :2]           # each point's friction, world x, y
+    slip = np.array([0.3, 0.2]) / np.hypot(0.3, 0.2)
+    assert np.allclose(np.linalg.norm(force, axis=1), 0.5 * lam, rtol=1e-9, atol=0), (force, lam)
+    across = force[:, 0] * slip[1] - force[:, 1] * slip[0]
+    assert np.all(np.abs(across) <= 1e-9 * np.linalg.norm(force, axis=1)), force
+    assert np.all(force @ slip < 0), force
+    assert abs(V[2]) < 1e-12 and np.abs(V[3:]).max() < 1e-12, V
+
+
+def test_a_box_sliding_on_its_corners_keeps_its_heading_and_does_not_spin():
+    """The wall contact alone (no sand, no QP), 3D: a box (half extents 3 x 3 x 1.5 cm, 4x
+    the sand's 1600 kg/m^3) lying on the floor, set sliding at 0.5 m/s, each step (1 ms) as in
+    ``step.step``: gravity, the move, ``resolve_wall_contact`` (slop 0.5 mm, mu = 0.5). Along
+    the diagonal (1, 1) / sqrt(2), obliquely along (3, 2) and, turned by 0.4 rad about the
+    vertical, along x: its horizontal displacement keeps the initial heading within 0.01 deg,
+    it spins at under 1e-3 rad/s and it stops within 10% of v^2 / (2 mu g) = 25.5 mm.
+    Measured: 0.000 deg, 0 rad/s (to rounding), 25.73 mm (1.010x) in all three. With the
+    sequential Gauss-Seidel (10 sweeps; converged: the same with 1000) it was 0.000 deg / 0 /
+    1.010x on the diagonal, but +2.3 deg / 0.41 rad/s / 1.029x along (3, 2) and -3.6 deg /
+    0.47 rad/s / 1.069x turned (each corner's friction was projected radially in the metric of
+    its own, anisotropic, inverse mass matrix, not opposite to its slip)."""
+    from sandflow.bodies import resolve_wall_contact
+    half, mu, v0, dt = np.array([0.03, 0.03, 0.015]), 0.5, 0.5, 1e-3
+    expected = v0**2 / (2 * mu * 9.81)
+    for heading, turn in [(np.pi / 4, 0.0), (np.arctan2(2, 3), 0.0), (0.0, 0.4)]:
+        direction = np.array([np.cos(heading), np.sin(heading), 0.0])
+        start = np.array([0.5, 0.5, half[2]])
+        body = RigidBody("box", 4 * 1600 * np.prod(2 * half), start, v0 * direction, half=half,
+                         orientation=np.array([np.cos(turn / 2), 0, 0, np.sin(turn / 2)]))
+        spin = 0.0
+        for _ in range(200):
+            body.v = body.v + dt * np.array([0.0, 0.0, -9.81])
+            body.integrate(dt)
+            resolve_wall_contact(body, np.ones(3), (), 5e-4, friction=mu)
+            spin = max(spin, abs(body.omega[2]))
+        moved = body.x - start
+        veer = np.degrees(np.arctan2(moved[1], moved[0]) - heading)
+        assert abs(veer) < 0.01, (heading, turn, veer)
+        assert spin < 1e-3, (heading, turn, spin)
+        assert abs(np.hypot(*moved[:2]) / expected - 1) < 0.1, (heading, turn, moved)
+        assert np.linalg.norm(body.v) < 1e-6, body.v
