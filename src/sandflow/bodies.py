@@ -337,14 +337,19 @@ def _contact_impulses(J: np.ndarray, T: np.ndarray, minv: np.ndarray, X: np.ndar
 
     Impulses gamma_i = (lam_i, tau_i) act along the rows G_i = (J[i], T[i]) (normal, then the
     d - 1 tangents): X' = X + M^-1 G^T gamma, contact velocities u = G X' = W gamma + G X with
-    the Delassus matrix W = G M^-1 G^T (a few contacts: at most 3 (d - 1) dofs wide). Sought:
+    the Delassus matrix W = G M^-1 G^T (n d x n d for n contacts; rank at most the body's 3
+    or 6 dofs: the impulses need not be unique where the velocity is). Sought:
     the Coulomb conditions at every contact: lam_i >= 0, u_n,i >= 0, lam_i u_n,i = 0 (the
     motion into the wall stopped, no pull), ||tau_i|| <= mu lam_i, and u_t,i = 0 inside the
     disc (stick) or tau_i = -mu lam_i u_t,i / ||u_t,i|| on its edge (slip, friction opposite to
     the sliding after the impulse: maximal dissipation). These are the fixed points of
     gamma -> P(gamma - s u(gamma)), s = 1 / lambda_max(W), P the Euclidean projection of
-    lam_i onto [0, inf) and of tau_i onto the disc of radius mu lam_i (with the new lam_i):
-    iterated from gamma = 0 with Nesterov's momentum (restarted when it points against the
+    lam_i onto [0, inf) and of tau_i onto the disc of radius mu lam_i (with the new lam_i).
+    With the radii held fixed this is the projected gradient of
+    0.5 gamma^T W gamma + gamma^T G X = 0.5 X'^T M X' - 0.5 X^T M X (the kinetic energy the
+    impulses add) over lam >= 0 and the discs; the radii follow lam, so it is a fixed point,
+    not one minimisation (the convex one over the cone ||tau_i|| <= mu lam_i would make a
+    sliding contact lift off at mu times its slip). Iterated from gamma = 0 with Nesterov's momentum (restarted when it points against the
     step), all contacts at once (Jacobi-like: no contact is visited first, so symmetric
     contacts get symmetric impulses; from 0 the iterates have no part in the null space of
     W, the load shares that do not change the motion, beyond what the projections put there).
