@@ -444,7 +444,7 @@ def test_a_dense_box_sliding_on_the_floor_in_a_thin_layer_stops_after_the_coulom
     it), given 0.5 m/s along the floor: pressed onto the floor, it stops within 10% of
     v^2 / (2 mu g) = 25.5 mm (mu = alpha = 0.5). Here the wall contact carries the box's load
     (the QP's wall pressures do not: docs/method.md, Rigid bodies), so its Coulomb friction
-    stops it by t = 0.5 s: measured 24.9 mm at c7eef67, 27.3 mm (1.07x) since the
+    stops it by t = 0.5 s: measured 24.9 mm at c7eef67, 27.0 mm (1.06x) since the
     density correction counts the body's volume; with the frictionless contact it slid 51.3 mm
     (41.1 mm at 3ead35d). Over the next 0.1 s it moves by 0.01 mm (asserted: under 0.05 cell;
     in other runs the sand it ploughed up pushed it back by up to 0.1 mm)."""
