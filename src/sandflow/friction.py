@@ -171,15 +171,17 @@ class SupportOperator:
                                 np.ascontiguousarray(x, dtype=np.float64))
 
     def solve(self, b, m, n_triples, x0, tol, rtol, max_iter, lipschitz,
-              check_every=5) -> QPResult:
+              check_every=5, coupling=None) -> QPResult:
         """``qp.apgd`` on min 1/2 x^T A2_SS x + b^T x over the traceless box of bound m (its
         first 3 n_triples entries the diagonal triples; n_triples = 0: the box |x| <= m), step
-        1/lipschitz, as one compiled loop (``qp_kernels.apgd_csr``; same iterates)."""
+        1/lipschitz, as one compiled loop (``qp_kernels.apgd_csr``; same iterates). coupling:
+        the bodies' term on the support (``coupling.CoupledTerm.restricted(support)``), added
+        to A2_SS: (D^T E D)_SS."""
         x, it, matvecs, res, tol_used = apgd_csr(
             self.indptr, self.indices, self.data, np.ascontiguousarray(b, dtype=np.float64),
             np.ascontiguousarray(m, dtype=np.float64), int(n_triples),
             np.ascontiguousarray(x0, dtype=np.float64), 1.0 / float(lipschitz), float(tol),
-            float(rtol), int(max_iter), int(check_every))
+            float(rtol), int(max_iter), int(check_every), coupling)
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used))
 
@@ -316,22 +318,23 @@ class FrictionProblem:
         coupled.norm), an upper bound of lambda_max(A2) (proved in ``CoupledTerm``); the unknowns
         it marks inert (inside bodies, acting on no sand) are fixed to 0. rtol: relative
         tolerance of an inexact solve (see ``qp``). support: solve over the unknowns of
-        positive bound only (``SupportOperator``; same solution, cheaper where the region holds
-        air); not used with ``coupled``. compiled: with ``coupled``, run ``qp.apgd``'s loop
-        compiled (``solve_coupled``; the same iterates), else the Python ``qp.apgd``."""
+        positive bound only (``_solve_on_support``; same solution, cheaper where the region
+        holds air) when at most ``SUPPORT_FRACTION_MAX`` of them are (with ``coupled``: after
+        the inert ones are fixed to 0; then only if ``compiled``). compiled: with ``coupled``,
+        run ``qp.apgd``'s loop compiled (on the support or ``solve_coupled``; the same
+        iterates), else the Python ``qp.apgd`` over all unknowns."""
         m = self.bounds(alpha, p_cell, p_wall)
-        few_loaded = np.count_nonzero(m) <= SUPPORT_FRACTION_MAX[self.mask.grid.dim] * m.size
-        if coupled is None and support and few_loaded:
-            res = self._solve_on_support(q_p, m, x0, tol, max_iter, rtol)
-        elif coupled is not None and compiled:
+        if coupled is not None:
             m[coupled.inert] = 0.0
+        few_loaded = np.count_nonzero(m) <= SUPPORT_FRACTION_MAX[self.mask.grid.dim] * m.size
+        if support and few_loaded and (coupled is None or compiled):
+            res = self._solve_on_support(q_p, m, x0, tol, max_iter, rtol, coupled)
+        elif coupled is not None and compiled:
             res = self.solve_coupled(self.div_adjoint(q_p), m, x0, tol, rtol, max_iter, coupled)
         else:
             if coupled is None:
                 apply, lipschitz = self.apply_A, self.lipschitz
             else:
-                m[coupled.inert] = 0.0
-
                 def apply(v):
                     return coupled.apply_into(v, self.apply_A(v))
                 lipschitz = self.lipschitz + coupled.norm
@@ -364,10 +367,18 @@ class FrictionProblem:
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used))
 
-    def _solve_on_support(self, q_p, m, x0, tol, max_iter, rtol) -> QPResult:
+    def _solve_on_support(self, q_p, m, x0, tol, max_iter, rtol, coupled=None) -> QPResult:
         """The QP over the unknowns of positive bound only (``SupportOperator``; b_S = G_S^T q_p);
         the others are 0. The diagonal triples keep their three-block layout (a cell's three
-        entries share one bound, so they are in or out together)."""
+        entries share one bound, so they are in or out together; so are the inert unknowns
+        of ``coupled``).
+
+        With ``coupled`` the matrix is A2_SS + (D^T E D)_SS (``CoupledTerm.restricted``) and
+        the step 1 / (lipschitz + coupled.norm), as in ``solve_coupled``, whose iterates over
+        all unknowns are these on S and exactly 0 off it: the projection clamps an unknown of
+        bound 0 to 0 (x_0, every x_k, hence y_k), so (A y)_S = A_SS y_S, and the residual,
+        restart test and momentum get nothing from the zeros. Only the products' summation
+        order differs (CSR rows against the stencil), so the iterates agree to rounding."""
         support = np.flatnonzero(m > 0)
         x = np.zeros(m.size)
         if support.size == 0:
@@ -377,8 +388,9 @@ class FrictionProblem:
         m_s = np.ascontiguousarray(m[support])
         op = SupportOperator(self.matrix, support)
         b_s = op.adjoint(np.concatenate([np.asarray(f, dtype=np.float64).ravel() for f in q_p]))
+        lipschitz = self.lipschitz if coupled is None else self.lipschitz + coupled.norm
         res = op.solve(b_s, m_s, n_triples, np.asarray(x0)[support], tol, rtol, max_iter,
-                       self.lipschitz)
+                       lipschitz, coupling=None if coupled is None else coupled.restricted(support))
         x[support] = res.x
         return QPResult(x=x, iterations=res.iterations, matvecs=res.matvecs,
                         residual=res.residual, converged=res.converged)

@@ -319,12 +319,14 @@ _NO_GRID = ((0, 0, 0), np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int8),
 
 
 def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_iter,
-             check_every):
-    """``apgd_friction`` for A = G^T G (G in CSR form: indptr, indices, data)
-    without coupling: ``qp.apgd``'s iterates over the traceless-box set of bound m.
-    Returns (x, iterations, matvecs, residual, the tolerance used)."""
-    return apgd_friction(indptr, indices, data, *_NO_GRID, False, NO_COUPLING, b, m, n_triples,
-                         x0, inv_L, tol, rtol, max_iter, check_every)
+             check_every, cp=None):
+    """``apgd_friction`` for A = G^T G (G in CSR form: indptr, indices, data), plus the coupling
+    term D^T E D when ``cp`` is given (``_coupled_apply``'s arrays indexed like G's columns,
+    ``coupling.CoupledTerm.restricted``): ``qp.apgd``'s iterates over the traceless-box set of
+    bound m. Returns (x, iterations, matvecs, residual, the tolerance used)."""
+    return apgd_friction(indptr, indices, data, *_NO_GRID, cp is not None,
+                         NO_COUPLING if cp is None else cp, b, m, n_triples, x0, inv_L, tol, rtol,
+                         max_iter, check_every)
 
 
 def apgd_stencil(shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, tol, rtol,

@@ -1,4 +1,6 @@
 """Friction feasible set: exact projection onto {sum = 0, |s_i| <= m}; edge bounds at walls."""
+import functools
+
 import numpy as np
 import pytest
 from scipy.optimize import minimize
@@ -163,6 +165,7 @@ def test_friction_step_bound_holds_on_traceless_stresses():
         assert lam >= 0.9 * fp.lipschitz
 
 
+@functools.lru_cache(maxsize=None)
 def _captured_coupled_qps(d):
     """The friction QPs (arguments of ``FrictionProblem.solve``) of two steps of a small scene
     with a dense sphere half sunk in a sand bed, alpha = 0.5: the coupled solves of the
@@ -200,6 +203,19 @@ def _captured_coupled_qps(d):
     return calls
 
 
+def _assert_same_solve(got, q_got, ref, q_ref, rel, res_rtol):
+    """Same iterations (> 5), matvecs, convergence; solution and fluxes equal to ``rel`` times
+    their largest entry, residual to ``res_rtol`` relative."""
+    assert got.iterations == ref.iterations > 5
+    assert got.matvecs == ref.matvecs and got.converged == ref.converged
+    scale = np.abs(ref.x).max()
+    assert scale > 0
+    assert np.allclose(got.x, ref.x, rtol=0, atol=rel * scale)
+    assert np.isclose(got.residual, ref.residual, rtol=res_rtol, atol=0)
+    for a, b in zip(q_got, q_ref):
+        assert np.allclose(a, b, rtol=0, atol=rel * np.abs(b).max())
+
+
 @pytest.mark.parametrize("d", [2, 3])
 def test_compiled_coupled_friction_solve_matches_apgd(d, monkeypatch):
     """With a coupling term, ``FrictionProblem.solve`` (compiled: ``solve_coupled``, the whole
@@ -222,15 +238,60 @@ def test_compiled_coupled_friction_solve_matches_apgd(d, monkeypatch):
         assert term.norm > 0 and term.inert.any() and not term.inert.all()
         args = (q_p, alpha, p_cell, p_wall, x0, tol, max_iter, term, rtol)
         before = len(python_runs)
-        got, q_got = fp.solve(*args)
+        got, q_got = fp.solve(*args, support=False)        # ``solve_coupled``
         assert len(python_runs) == before                  # no Python loop on this path
         ref, q_ref = fp.solve(*args, compiled=False)
         assert len(python_runs) == before + 1
-        assert got.iterations == ref.iterations > 5
-        assert got.matvecs == ref.matvecs and got.converged == ref.converged
-        scale = np.abs(ref.x).max()
-        assert scale > 0
-        assert np.allclose(got.x, ref.x, rtol=0, atol=1e-12 * scale)
-        assert np.isclose(got.residual, ref.residual, rtol=1e-12, atol=0)
-        for a, b in zip(q_got, q_ref):
-            assert np.allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max())
+        _assert_same_solve(got, q_got, ref, q_ref, 1e-12, 1e-12)
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, monkeypatch):
+    """With a coupling term too, the friction QP over its support (the CSR operator plus the
+    coupling term remapped to support positions, ``CoupledTerm.restricted``, in
+    ``qp_kernels.apgd_csr``) is the compiled solve over all unknowns (``solve_coupled``): the
+    same step, the full solve's unknowns of bound 0 stay exactly 0, and the same iterates to
+    rounding (same iterations, solution, residual and fluxes), on the QPs of a scene with a
+    body in sand."""
+    import sandflow.friction as friction
+    from sandflow.coupling import _coupled_apply
+    monkeypatch.setattr(friction, "SUPPORT_FRACTION_MAX", {2: 1.0, 3: 1.0})   # always on it
+    calls = [c for c in _captured_coupled_qps(d) if c[3].any()]
+    assert len(calls) >= 4
+    runs = []
+    for name in ("apgd_csr", "apgd_stencil"):
+        def spy(*a, _name=name, _f=getattr(friction, name), **kw):
+            if _name == "apgd_csr":         # (..., check_every, cp=None)
+                coupled, inv_L = kw.get("cp", a[12] if len(a) > 12 else None) is not None, a[7]
+            else:                           # (shape, c0, c1, c2, coupled, cp, ...)
+                coupled, inv_L = a[4], a[10]
+            runs.append((_name, coupled, inv_L))
+            return _f(*a, **kw)
+        monkeypatch.setattr(friction, name, spy)
+    rng = np.random.default_rng(11)
+    for fp, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, term, rtol in calls:
+        m = fp.bounds(alpha, p_cell, p_wall)
+        m[term.inert] = 0.0
+        support = np.flatnonzero(m > 0)
+        assert 0 < support.size < 0.8 * m.size
+        # the remap matters: the bodies' rows reach unknowns on and off the support
+        live = term.coefs != 0.0
+        on = np.isin(term.cols, support)
+        assert (live & on).any() and (live & ~on).any()
+        # the restricted term is the full one's restriction, for v = 0 off the support
+        v = np.zeros(m.size)
+        v[support] = rng.standard_normal(support.size)
+        ref = term.apply_into(v, np.zeros(m.size))[support]
+        out = np.zeros(support.size)
+        _coupled_apply(v[support], out, *term.restricted(support))
+        assert np.abs(ref).max() > 0
+        assert np.allclose(out, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+        args = (q_p, alpha, p_cell, p_wall, x0, tol, max_iter, term, rtol)
+        del runs[:]
+        part, q_part = fp.solve(*args)
+        full, q_full = fp.solve(*args, support=False)
+        step = 1.0 / (fp.lipschitz + term.norm)
+        assert runs == [("apgd_csr", True, step), ("apgd_stencil", True, step)]
+        assert np.all(full.x[m == 0] == 0.0) and np.all(part.x[m == 0] == 0.0)
+        _assert_same_solve(part, q_part, full, q_full, 1e-10, 1e-8)
