@@ -245,7 +245,9 @@ class CoupledTerm:
     def restricted(self, support: np.ndarray) -> tuple:
         """``kernel_arrays`` for vectors indexed by the sorted unknowns ``support`` (v_S, out_S)
         instead of all packed unknowns: each column of D_F's rows becomes its position in
-        ``support``; entries whose column is off it get coefficient 0 (and position 0). With
+        ``support``; entries whose column is off it get coefficient 0 (and the position of the
+        next unknown of the support, so that they add 0 to different entries: all at one
+        position, each add waits for the previous one's store, +50% on the term's cost). With
         v = 0 off the support (a QP's unknowns of bound 0), ``_coupled_apply`` on v_S then adds
         (D^T E D v)_S to out_S: the dropped entries multiply zeros, and only the support's
         rows of the product are kept. The rows of F stay (the bodies' entries index them)."""
@@ -254,7 +256,7 @@ class CoupledTerm:
             raise ValueError("restricted: empty support")
         where = np.minimum(np.searchsorted(support, self.cols), support.size - 1)
         on = support[where] == self.cols
-        cols = np.ascontiguousarray(np.where(on, where, 0), dtype=np.int64)
+        cols = np.ascontiguousarray(where, dtype=np.int64)
         coefs = np.ascontiguousarray(np.where(on, self.coefs, 0.0))
         return (cols, coefs, self.w, self.ptr, self.pos, self.phi, self.rows, self.minv,
                 self._y, self._z)

@@ -171,17 +171,15 @@ class SupportOperator:
                                 np.ascontiguousarray(x, dtype=np.float64))
 
     def solve(self, b, m, n_triples, x0, tol, rtol, max_iter, lipschitz,
-              check_every=5, coupling=None) -> QPResult:
+              check_every=5) -> QPResult:
         """``qp.apgd`` on min 1/2 x^T A2_SS x + b^T x over the traceless box of bound m (its
         first 3 n_triples entries the diagonal triples; n_triples = 0: the box |x| <= m), step
-        1/lipschitz, as one compiled loop (``qp_kernels.apgd_csr``; same iterates). coupling:
-        the bodies' term on the support (``coupling.CoupledTerm.restricted(support)``), added
-        to A2_SS: (D^T E D)_SS."""
+        1/lipschitz, as one compiled loop (``qp_kernels.apgd_csr``; same iterates)."""
         x, it, matvecs, res, tol_used = apgd_csr(
             self.indptr, self.indices, self.data, np.ascontiguousarray(b, dtype=np.float64),
             np.ascontiguousarray(m, dtype=np.float64), int(n_triples),
             np.ascontiguousarray(x0, dtype=np.float64), 1.0 / float(lipschitz), float(tol),
-            float(rtol), int(max_iter), int(check_every), coupling)
+            float(rtol), int(max_iter), int(check_every))
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used))
 
@@ -343,12 +341,16 @@ class FrictionProblem:
         ds = self.div(res.x)
         return res, [a + b_ for a, b_ in zip(q_p, ds)]
 
-    def solve_coupled(self, b, m, x0, tol, rtol, max_iter, coupled, check_every=5) -> QPResult:
+    def solve_coupled(self, b, m, x0, tol, rtol, max_iter, coupled, check_every=5,
+                      support=None, n_triples=None) -> QPResult:
         """``qp.apgd`` on min 1/2 x^T (A2 + D^T E D) x + b^T x over all packed unknowns, feasible
         set of bound m (``projector(m)``: in 3D every cell's diagonal triple traceless), step
         1 / (lipschitz + coupled.norm), A2 by the stencil kernel and D^T E D by ``coupled``'s
         (a ``coupling.CoupledTerm``), as one compiled loop (``qp_kernels.apgd_stencil``: the same
         products and iterates as the Python loop with ``coupled.apply_into(v, apply_A(v))``).
+        support: the QP over these sorted unknowns only (b, m, x0 given on them, n_triples
+        their diagonal triples; the others fixed at 0, see ``_solve_on_support``): the
+        stencil on a vector that is 0 off them, and the term ``coupled.restricted(support)``.
 
         The stencil rather than the CSR normal product of ``matrix``: on the 9 coupled QPs of 3
         steps of ``bodies_3d`` (51,776 unknowns, 35% loaded, 1,560 iterations) 0.22 ms per
@@ -356,14 +358,23 @@ class FrictionProblem:
         (1,220 iterations) 24 us against 71 (Python: 29). Most of a 3D iteration is the vector
         work shared with ``qp.apgd`` (projection, momentum, residual: 65 + 65 + 100 / 5 us
         against 70 us for the product with the coupling term), so compiling the loop saves
-        little more than its Python overhead."""
-        n_triples = self.packing.sizes[0] // 3 if self.mask.grid.dim == 3 else 0
+        little more than its Python overhead; on the support (35% of the unknowns) that work
+        shrinks: 0.157 against 0.231 ms per iteration on 9 such QPs (1,855 iterations either
+        way). There too the stencil, over all unknowns, beats the CSR normal product of the
+        support's columns (``SupportOperator``: 44 + 15 us for the stencil with the scatter and
+        gather, 120 us for the CSR product, 55,135 nonzeros): with it the support path took
+        0.240 ms per iteration, no gain."""
+        if support is None:
+            n_triples = self.packing.sizes[0] // 3 if self.mask.grid.dim == 3 else 0
+            terms, sub = coupled.kernel_arrays(), ()
+        else:
+            terms, sub = coupled.restricted(support), (support, self.packing.size)
         x, it, matvecs, res, tol_used = apgd_stencil(
-            *self._flat_args, True, coupled.kernel_arrays(),
+            *self._flat_args, True, terms,
             np.ascontiguousarray(b, dtype=np.float64), np.ascontiguousarray(m, dtype=np.float64),
-            n_triples, np.ascontiguousarray(x0, dtype=np.float64),
+            int(n_triples), np.ascontiguousarray(x0, dtype=np.float64),
             1.0 / (self.lipschitz + coupled.norm), float(tol), float(rtol), int(max_iter),
-            int(check_every))
+            int(check_every), *sub)
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used))
 
@@ -373,12 +384,12 @@ class FrictionProblem:
         entries share one bound, so they are in or out together; so are the inert unknowns
         of ``coupled``).
 
-        With ``coupled`` the matrix is A2_SS + (D^T E D)_SS (``CoupledTerm.restricted``) and
-        the step 1 / (lipschitz + coupled.norm), as in ``solve_coupled``, whose iterates over
-        all unknowns are these on S and exactly 0 off it: the projection clamps an unknown of
-        bound 0 to 0 (x_0, every x_k, hence y_k), so (A y)_S = A_SS y_S, and the residual,
-        restart test and momentum get nothing from the zeros. Only the products' summation
-        order differs (CSR rows against the stencil), so the iterates agree to rounding."""
+        With ``coupled`` (``solve_coupled`` on S) the matrix is A2_SS + (D^T E D)_SS (the
+        stencil on a vector 0 off S, ``CoupledTerm.restricted``) and the step 1 / (lipschitz +
+        coupled.norm), as over all unknowns, whose iterates are these on S and exactly 0 off
+        it: the projection clamps an unknown of bound 0 to 0 (x_0, every x_k, hence y_k), so
+        (A y)_S = A_SS y_S, and the residual, restart test and momentum get nothing from the
+        zeros. The iterates agree to rounding (the dot products' sums run over fewer terms)."""
         support = np.flatnonzero(m > 0)
         x = np.zeros(m.size)
         if support.size == 0:
@@ -386,11 +397,15 @@ class FrictionProblem:
         n_triples = (int(np.count_nonzero(m[:self.packing.sizes[0] // 3] > 0))
                      if self.mask.grid.dim == 3 else 0)
         m_s = np.ascontiguousarray(m[support])
-        op = SupportOperator(self.matrix, support)
-        b_s = op.adjoint(np.concatenate([np.asarray(f, dtype=np.float64).ravel() for f in q_p]))
-        lipschitz = self.lipschitz if coupled is None else self.lipschitz + coupled.norm
-        res = op.solve(b_s, m_s, n_triples, np.asarray(x0)[support], tol, rtol, max_iter,
-                       lipschitz, coupling=None if coupled is None else coupled.restricted(support))
+        x0_s = np.ascontiguousarray(np.asarray(x0, dtype=np.float64)[support])
+        if coupled is None:
+            op = SupportOperator(self.matrix, support)
+            b_s = op.adjoint(np.concatenate([np.asarray(f, dtype=np.float64).ravel()
+                                             for f in q_p]))
+            res = op.solve(b_s, m_s, n_triples, x0_s, tol, rtol, max_iter, self.lipschitz)
+        else:
+            res = self.solve_coupled(self.div_adjoint(q_p)[support], m_s, x0_s, tol, rtol,
+                                     max_iter, coupled, support=support, n_triples=n_triples)
         x[support] = res.x
         return QPResult(x=x, iterations=res.iterations, matvecs=res.matvecs,
                         residual=res.residual, converged=res.converged)

@@ -231,15 +231,24 @@ def friction_apply_flat(x, shape, c0, c1, c2):
 
 
 @nb.njit(cache=True)
-def _friction_operator(x, out, indptr, indices, data, shape, c0, c1, c2, coupled, cp):
+def _friction_operator(x, out, indptr, indices, data, shape, c0, c1, c2, coupled, cp, var, full):
     """A x for ``apgd_friction``'s operator: A = G^T G for the CSR matrix G (indptr, indices,
-    data) when indptr is not empty, computed into ``out`` (which must not be x), else A = A2 by
-    the stencil (``friction_apply_flat``, a new array: copying it into ``out``, a Numba slice
-    assignment, cost twice the product, 105 against 55 us on 51,776 unknowns); when
-    ``coupled``, plus the bodies' term D^T E D (``coupling._coupled_apply`` with the arrays
-    ``cp`` of a ``CoupledTerm``). Returns the array holding A x."""
+    data) when indptr is not empty, computed into ``out`` (which must not be x); else A = A2 by
+    the stencil (``friction_apply_flat``), over all unknowns when ``var`` is empty (a new
+    array: copying it into ``out``, a Numba slice assignment, cost twice the product, 105
+    against 55 us on 51,776 unknowns), or restricted to the unknowns ``var`` (x and out on
+    var, the others 0: full[var] = x, then (A2 full)[var] into ``out``; ``full`` a scratch
+    vector of all unknowns, 0 off var); when ``coupled``, plus the bodies' term D^T E D
+    (``coupling._coupled_apply`` with the arrays ``cp`` of a ``CoupledTerm``, indexed like x).
+    Returns the array holding A x."""
     if indptr.size > 0:
         csr_normal_apply_into(indptr, indices, data, x, out)
+    elif var.size > 0:
+        for k in range(var.size):
+            full[var[k]] = x[k]
+        a = friction_apply_flat(full, shape, c0, c1, c2)
+        for k in range(var.size):
+            out[k] = a[var[k]]
     else:
         out = friction_apply_flat(x, shape, c0, c1, c2)
     if coupled:
@@ -258,12 +267,13 @@ def _residual(x, Ax, b, box, lo, m, n_triples, work):
 
 
 @nb.njit(cache=True)
-def apgd_friction(indptr, indices, data, shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0,
-                  inv_L, tol, rtol, max_iter, check_every):
+def apgd_friction(indptr, indices, data, shape, c0, c1, c2, coupled, cp, var, full, b, m,
+                  n_triples, x0, inv_L, tol, rtol, max_iter, check_every):
     """``qp.apgd`` on min 1/2 x^T A x + b^T x over the traceless-box set of bound m with n_triples
     triples (n_triples = 0: the box |x_i| <= m_i), A given as in ``_friction_operator``
     (G^T G for a CSR G, or the stencil A2 on the grid ``shape`` with flattened face classes
-    c0, c1, c2; plus the coupling term D^T E D when ``coupled``), as one compiled loop: the
+    c0, c1, c2, restricted to the unknowns ``var`` unless it is empty; plus the coupling term
+    D^T E D when ``coupled``), as one compiled loop: the
     same iterates and stopping rule as ``qp.apgd`` with step inv_L. With y_0 = x_0 = P(x0), t_0 = 1:
         x_{k+1} = P(y_k - (A y_k + b) inv_L),
         restart (t = 1, y_{k+1} = x_{k+1}) when (y_k - x_{k+1}) . (x_{k+1} - x_k) > 0, else
@@ -277,7 +287,8 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, coupled, cp, b, m, n
     project_traceless_into(x0, m, n_triples, x)
     box = n_triples == 0      # then the one-pass box steps (``BoxProjector``'s, same arithmetic)
     lo = -m
-    Ax = _friction_operator(x, np.empty(n), indptr, indices, data, shape, c0, c1, c2, coupled, cp)
+    Ax = _friction_operator(x, np.empty(n), indptr, indices, data, shape, c0, c1, c2, coupled, cp,
+                            var, full)
     work = np.empty(n)
     res = _residual(x, Ax, b, box, lo, m, n_triples, work)
     tol = max(tol, rtol * res)
@@ -295,7 +306,8 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, coupled, cp, b, m, n
             box_gradient_step(y, Ay, b, inv_L, lo, m, xn)
         else:
             traceless_gradient_step(y, Ay, b, inv_L, m, n_triples, xn)
-        Axn = _friction_operator(xn, Axn, indptr, indices, data, shape, c0, c1, c2, coupled, cp)
+        Axn = _friction_operator(xn, Axn, indptr, indices, data, shape, c0, c1, c2, coupled, cp,
+                                 var, full)
         t = fista_momentum(x, Ax, xn, Axn, y, Ay, t)
         x, xn = xn, x
         Ax, Axn = Axn, Ax
@@ -314,27 +326,29 @@ NO_COUPLING = (np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2)), np.zeros(0),
 bodies."""
 
 _NO_CSR = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
+_ALL = (np.zeros(0, dtype=np.int64), np.zeros(0))      # var, full: all unknowns
 _NO_GRID = ((0, 0, 0), np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int8),
             np.zeros(0, dtype=np.int8))
 
 
 def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_iter,
-             check_every, cp=None):
-    """``apgd_friction`` for A = G^T G (G in CSR form: indptr, indices, data), plus the coupling
-    term D^T E D when ``cp`` is given (``_coupled_apply``'s arrays indexed like G's columns,
-    ``coupling.CoupledTerm.restricted``): ``qp.apgd``'s iterates over the traceless-box set of
-    bound m. Returns (x, iterations, matvecs, residual, the tolerance used)."""
-    return apgd_friction(indptr, indices, data, *_NO_GRID, cp is not None,
-                         NO_COUPLING if cp is None else cp, b, m, n_triples, x0, inv_L, tol, rtol,
-                         max_iter, check_every)
+             check_every):
+    """``apgd_friction`` for A = G^T G (G in CSR form: indptr, indices, data)
+    without coupling: ``qp.apgd``'s iterates over the traceless-box set of bound m.
+    Returns (x, iterations, matvecs, residual, the tolerance used)."""
+    return apgd_friction(indptr, indices, data, *_NO_GRID, False, NO_COUPLING, *_ALL, b, m,
+                         n_triples, x0, inv_L, tol, rtol, max_iter, check_every)
 
 
 def apgd_stencil(shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, tol, rtol,
-                 max_iter, check_every):
+                 max_iter, check_every, var=None, n_full=0):
     """``apgd_friction`` for A = A2 by the stencil (plus the coupling term ``cp`` when
-    ``coupled``). Returns (x, iterations, matvecs, residual, the tolerance used)."""
-    return apgd_friction(*_NO_CSR, shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L,
-                         tol, rtol, max_iter, check_every)
+    ``coupled``), over all unknowns, or when ``var`` is given over those of its (sorted)
+    indices into the n_full unknowns only (b, m, x0 and ``cp`` indexed like var, the others
+    fixed at 0). Returns (x, iterations, matvecs, residual, the tolerance used)."""
+    sub = _ALL if var is None else (np.ascontiguousarray(var, dtype=np.int64), np.zeros(n_full))
+    return apgd_friction(*_NO_CSR, shape, c0, c1, c2, coupled, cp, *sub, b, m, n_triples, x0,
+                         inv_L, tol, rtol, max_iter, check_every)
 
 
 # ---- MPRGP on the pressure operator, the whole loop compiled ---------------------------------

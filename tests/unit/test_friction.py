@@ -247,27 +247,25 @@ def test_compiled_coupled_friction_solve_matches_apgd(d, monkeypatch):
 
 @pytest.mark.parametrize("d", [2, 3])
 def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, monkeypatch):
-    """With a coupling term too, the friction QP over its support (the CSR operator plus the
-    coupling term remapped to support positions, ``CoupledTerm.restricted``, in
-    ``qp_kernels.apgd_csr``) is the compiled solve over all unknowns (``solve_coupled``): the
+    """With a coupling term too, the friction QP over its support (the stencil on vectors 0 off
+    it plus the coupling term remapped to support positions, ``CoupledTerm.restricted``, in
+    ``qp_kernels.apgd_stencil``) is the compiled solve over all unknowns (``solve_coupled``): the
     same step, the full solve's unknowns of bound 0 stay exactly 0, and the same iterates to
     rounding (same iterations, solution, residual and fluxes), on the QPs of a scene with a
     body in sand."""
     import sandflow.friction as friction
     from sandflow.coupling import _coupled_apply
-    monkeypatch.setattr(friction, "SUPPORT_FRACTION_MAX", {2: 1.0, 3: 1.0})   # always on it
-    calls = [c for c in _captured_coupled_qps(d) if c[3].any()]
+    calls = [c for c in _captured_coupled_qps(d) if c[3].any()]    # (the scene as it runs)
     assert len(calls) >= 4
+    monkeypatch.setattr(friction, "SUPPORT_FRACTION_MAX", {2: 1.0, 3: 1.0})   # always on it
     runs = []
-    for name in ("apgd_csr", "apgd_stencil"):
-        def spy(*a, _name=name, _f=getattr(friction, name), **kw):
-            if _name == "apgd_csr":         # (..., check_every, cp=None)
-                coupled, inv_L = kw.get("cp", a[12] if len(a) > 12 else None) is not None, a[7]
-            else:                           # (shape, c0, c1, c2, coupled, cp, ...)
-                coupled, inv_L = a[4], a[10]
-            runs.append((_name, coupled, inv_L))
-            return _f(*a, **kw)
-        monkeypatch.setattr(friction, name, spy)
+    stencil = friction.apgd_stencil
+
+    def spy(*a, **kw):      # (shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, ...)
+        var = kw.get("var", a[15] if len(a) > 15 else None)
+        runs.append((a[4], a[10], None if var is None else np.array(var)))
+        return stencil(*a, **kw)
+    monkeypatch.setattr(friction, "apgd_stencil", spy)
     rng = np.random.default_rng(11)
     for fp, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, term, rtol in calls:
         m = fp.bounds(alpha, p_cell, p_wall)
@@ -291,7 +289,9 @@ def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, mon
         del runs[:]
         part, q_part = fp.solve(*args)
         full, q_full = fp.solve(*args, support=False)
+        # the same step, coupled both times; the first on the support only
         step = 1.0 / (fp.lipschitz + term.norm)
-        assert runs == [("apgd_csr", True, step), ("apgd_stencil", True, step)]
+        assert [r[:2] for r in runs] == [(True, step), (True, step)]
+        assert np.array_equal(runs[0][2], support) and runs[1][2] is None
         assert np.all(full.x[m == 0] == 0.0) and np.all(part.x[m == 0] == 0.0)
         _assert_same_solve(part, q_part, full, q_full, 1e-10, 1e-8)
