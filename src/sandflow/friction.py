@@ -140,7 +140,10 @@ collapse, 84% loaded: 0.144 vs 0.048 ms/it (3x slower); collapse_3d_64, 60% load
 vs 0.50 ms/it; 1.6 m cube, 25-28% loaded: 1.78 vs 1.86-2.25 s/step; 1 m cube, 14-19% loaded:
 0.22 vs 0.54 s/step. A sparse product costs 2-7 ns per nonzero (3 per unknown in 3D; more when
 the matrix outgrows the cache) against 2.5-3 ns per unknown for the stencil kernel; the support
-path's whole loop is compiled (``SupportOperator.solve``)."""
+path's whole loop is compiled (``SupportOperator.solve``). With bodies the same fractions, after
+the inert unknowns are fixed (there the support path runs the stencil on a vector that is 0 off
+the support, ``solve_coupled``): ``bodies_3d``'s coupled QPs, 35% loaded, 0.157 vs 0.231 ms/it;
+``spheres_impact_2d``'s, 62% loaded (above 2D's 0.3), forced onto the support 26.9 vs 26.4 us/it."""
 
 
 class SupportOperator:
@@ -379,10 +382,10 @@ class FrictionProblem:
                         converged=bool(res <= tol_used))
 
     def _solve_on_support(self, q_p, m, x0, tol, max_iter, rtol, coupled=None) -> QPResult:
-        """The QP over the unknowns of positive bound only (``SupportOperator``; b_S = G_S^T q_p);
-        the others are 0. The diagonal triples keep their three-block layout (a cell's three
-        entries share one bound, so they are in or out together; so are the inert unknowns
-        of ``coupled``).
+        """The QP over the unknowns of positive bound only (without ``coupled``: by
+        ``SupportOperator``, b_S = G_S^T q_p); the others are 0. The diagonal triples keep
+        their three-block layout (a cell's three entries share one bound, so they are in or out
+        together; so are the inert unknowns of ``coupled``).
 
         With ``coupled`` (``solve_coupled`` on S) the matrix is A2_SS + (D^T E D)_SS (the
         stencil on a vector 0 off S, ``CoupledTerm.restricted``) and the step 1 / (lipschitz +

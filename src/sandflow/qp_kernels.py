@@ -273,8 +273,8 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, coupled, cp, var, fu
     triples (n_triples = 0: the box |x_i| <= m_i), A given as in ``_friction_operator``
     (G^T G for a CSR G, or the stencil A2 on the grid ``shape`` with flattened face classes
     c0, c1, c2, restricted to the unknowns ``var`` unless it is empty; plus the coupling term
-    D^T E D when ``coupled``), as one compiled loop: the
-    same iterates and stopping rule as ``qp.apgd`` with step inv_L. With y_0 = x_0 = P(x0), t_0 = 1:
+    D^T E D when ``coupled``), as one compiled loop: the same iterates and stopping rule as
+    ``qp.apgd`` with step inv_L. With y_0 = x_0 = P(x0), t_0 = 1:
         x_{k+1} = P(y_k - (A y_k + b) inv_L),
         restart (t = 1, y_{k+1} = x_{k+1}) when (y_k - x_{k+1}) . (x_{k+1} - x_k) > 0, else
         t' = (1 + sqrt(1 + 4 t^2)) / 2, y_{k+1} = x_{k+1} + (t - 1) / t' (x_{k+1} - x_k)
