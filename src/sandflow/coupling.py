@@ -171,6 +171,7 @@ class CoupledTerm:
         self._z = np.empty(self.w.size)
         self.size = problem.packing.size
         touched, C = self.columns()
+        self._touched, self._C = touched, C
         self.norm = self._norm(C)
         self.inert = self._inert(problem, touched, C) if kind == "s" else None
         self.faces = coupling.friction_extra if kind == "s" else coupling.pressure_extra
@@ -207,6 +208,22 @@ class CoupledTerm:
         for b, m in enumerate(self.minv):
             minv[b * nd:(b + 1) * nd, b * nd:(b + 1) * nd] = m
         return float(np.max(np.abs(np.linalg.eigvals(minv @ (C.T @ C)))))
+
+    def norm_on(self, loaded: np.ndarray) -> float:
+        """lambda_max of D^T K D restricted to the unknowns ``loaded`` (boolean, packed like the
+        unknowns): rho h^d lambda_max(M^-1 C_L^T C_L), C_L the rows of C = D^T B of the loaded
+        unknowns (exact, like ``norm``, and at most ``norm``: C_L^T C_L <= C^T C).
+
+        A friction solve's iterates are 0 on the unknowns of bound 0 (the projection clamps
+        them, and FISTA's extrapolation keeps the zeros), so on the subspace they live in
+        x^T A x <= (base + norm_on(m > 0)) ||x||^2, and 1 / (base + norm_on(m > 0)) is a valid
+        step. It is much larger than 1 / (base + norm) when the bodies' stiff modes (light bodies:
+        K ~ M^-1) live on unloaded unknowns: on ``spheres_impact_2d`` (discs of 0.15-5 times the
+        sand's density) norm is 18 against a plain bound of 8, norm_on(m > 0) 0.5-0.8 (the
+        largest eigenvalue on the loaded unknowns, by power iteration, 7.96)."""
+        if self.ptr.size == 1:
+            return 0.0
+        return self._norm(self._C[loaded[self._touched]])
 
     def _inert(self, problem, touched, C) -> np.ndarray:
         """The unknowns e along which the coupled QP is nearly flat (boolean, packed like the

@@ -315,9 +315,11 @@ class FrictionProblem:
         """Returns (QPResult, face flux q = q_p + D2 s) (without the coupling's share in q).
 
         coupled: optional rigid-body coupling term (``coupling.CoupledTerm``, kind "s"): its
-        (D2 B)^T E D2 B is added to A2 by a fused kernel, and the step is 1 / (lipschitz +
-        coupled.norm), an upper bound of lambda_max(A2) (proved in ``CoupledTerm``); the unknowns
-        it marks inert (inside bodies, acting on no sand) are fixed to 0. rtol: relative
+        (D2 B)^T E D2 B is added to A2 by a fused kernel; the unknowns it marks inert (inside
+        bodies, acting on no sand) are fixed to 0, and the step is 1 / (lipschitz +
+        coupled.norm_on(m > 0)), an upper bound of A2's largest eigenvalue on the vectors that
+        are 0 where the bound m is 0, where all the iterates lie (proved in ``CoupledTerm`` and
+        ``CoupledTerm.norm_on``). rtol: relative
         tolerance of an inexact solve (see ``qp``). support: solve over the unknowns of
         positive bound only (``_solve_on_support``; same solution, cheaper where the region
         holds air) when at most ``SUPPORT_FRACTION_MAX`` of them are (with ``coupled``: after
@@ -325,27 +327,29 @@ class FrictionProblem:
         run ``qp.apgd``'s loop compiled (on the support or ``solve_coupled``; the same
         iterates), else the Python ``qp.apgd`` over all unknowns."""
         m = self.bounds(alpha, p_cell, p_wall)
+        lipschitz = self.lipschitz
         if coupled is not None:
             m[coupled.inert] = 0.0
+            lipschitz += coupled.norm_on(m > 0)
         few_loaded = np.count_nonzero(m) <= SUPPORT_FRACTION_MAX[self.mask.grid.dim] * m.size
         if support and few_loaded and (coupled is None or compiled):
-            res = self._solve_on_support(q_p, m, x0, tol, max_iter, rtol, coupled)
+            res = self._solve_on_support(q_p, m, x0, tol, max_iter, rtol, coupled, lipschitz)
         elif coupled is not None and compiled:
-            res = self.solve_coupled(self.div_adjoint(q_p), m, x0, tol, rtol, max_iter, coupled)
+            res = self.solve_coupled(self.div_adjoint(q_p), m, x0, tol, rtol, max_iter, coupled,
+                                     lipschitz=lipschitz)
         else:
             if coupled is None:
-                apply, lipschitz = self.apply_A, self.lipschitz
+                apply = self.apply_A
             else:
                 def apply(v):
                     return coupled.apply_into(v, self.apply_A(v))
-                lipschitz = self.lipschitz + coupled.norm
             res = apgd(apply, self.div_adjoint(q_p), self.projector(m), x0, tol=tol,
                        max_iter=max_iter, rtol=rtol, lipschitz=lipschitz)
         ds = self.div(res.x)
         return res, [a + b_ for a, b_ in zip(q_p, ds)]
 
     def solve_coupled(self, b, m, x0, tol, rtol, max_iter, coupled, check_every=5,
-                      support=None, n_triples=None) -> QPResult:
+                      support=None, n_triples=None, lipschitz=None) -> QPResult:
         """``qp.apgd`` on min 1/2 x^T (A2 + D^T E D) x + b^T x over all packed unknowns, feasible
         set of bound m (``projector(m)``: in 3D every cell's diagonal triple traceless), step
         1 / (lipschitz + coupled.norm), A2 by the stencil kernel and D^T E D by ``coupled``'s
@@ -376,12 +380,14 @@ class FrictionProblem:
             *self._flat_args, True, terms,
             np.ascontiguousarray(b, dtype=np.float64), np.ascontiguousarray(m, dtype=np.float64),
             int(n_triples), np.ascontiguousarray(x0, dtype=np.float64),
-            1.0 / (self.lipschitz + coupled.norm), float(tol), float(rtol), int(max_iter),
+            1.0 / (self.lipschitz + coupled.norm if lipschitz is None else lipschitz),
+            float(tol), float(rtol), int(max_iter),
             int(check_every), *sub)
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used))
 
-    def _solve_on_support(self, q_p, m, x0, tol, max_iter, rtol, coupled=None) -> QPResult:
+    def _solve_on_support(self, q_p, m, x0, tol, max_iter, rtol, coupled=None,
+                          lipschitz=None) -> QPResult:
         """The QP over the unknowns of positive bound only (without ``coupled``: by
         ``SupportOperator``, b_S = G_S^T q_p); the others are 0. The diagonal triples keep
         their three-block layout (a cell's three entries share one bound, so they are in or out
@@ -408,7 +414,8 @@ class FrictionProblem:
             res = op.solve(b_s, m_s, n_triples, x0_s, tol, rtol, max_iter, self.lipschitz)
         else:
             res = self.solve_coupled(self.div_adjoint(q_p)[support], m_s, x0_s, tol, rtol,
-                                     max_iter, coupled, support=support, n_triples=n_triples)
+                                     max_iter, coupled, support=support, n_triples=n_triples,
+                                     lipschitz=lipschitz)
         x[support] = res.x
         return QPResult(x=x, iterations=res.iterations, matvecs=res.matvecs,
                         residual=res.residual, converged=res.converged)

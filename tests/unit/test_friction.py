@@ -250,7 +250,8 @@ def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, mon
     """With a coupling term too, the friction QP over its support (the stencil on vectors 0 off
     it plus the coupling term remapped to support positions, ``CoupledTerm.restricted``, in
     ``qp_kernels.apgd_stencil``) is the compiled solve over all unknowns (``solve_coupled``): the
-    same step, the full solve's unknowns of bound 0 stay exactly 0, and the same iterates to
+    same step (``CoupledTerm.norm_on``), the full solve's unknowns of bound 0 stay exactly 0, and
+    the same iterates to
     rounding (same iterations, solution, residual and fluxes), on the QPs of a scene with a
     body in sand."""
     import sandflow.friction as friction
@@ -290,8 +291,41 @@ def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, mon
         part, q_part = fp.solve(*args)
         full, q_full = fp.solve(*args, support=False)
         # the same step, coupled both times; the first on the support only
-        step = 1.0 / (fp.lipschitz + term.norm)
+        step = 1.0 / (fp.lipschitz + term.norm_on(m > 0))
         assert [r[:2] for r in runs] == [(True, step), (True, step)]
         assert np.array_equal(runs[0][2], support) and runs[1][2] is None
         assert np.all(full.x[m == 0] == 0.0) and np.all(part.x[m == 0] == 0.0)
         _assert_same_solve(part, q_part, full, q_full, 1e-10, 1e-8)
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_coupled_step_bound_on_the_loaded_unknowns_holds_and_is_tighter(d):
+    """The coupled friction QP's step is 1 / (lipschitz + ``CoupledTerm.norm_on(m > 0)``): on
+    the vectors that are 0 where the bound m is 0 and, in 3D, whose diagonal triples are
+    traceless (where every iterate is) the coupled matrix's largest eigenvalue (power
+    iteration, 300 steps) stays below lipschitz + norm_on; norm_on is
+    at most ``norm`` (all unknowns: equal), and on these QPs (a sphere 3x as dense as the sand,
+    half sunk) smaller."""
+    calls = [c for c in _captured_coupled_qps(d) if c[3].any()]
+    rng = np.random.default_rng(5)
+    for fp, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, term, rtol in calls:
+        m = fp.bounds(alpha, p_cell, p_wall)
+        m[term.inert] = 0.0
+        loaded = m > 0
+        bound = fp.lipschitz + term.norm_on(loaded)
+        assert term.norm_on(np.ones(m.size, bool)) == pytest.approx(term.norm, rel=1e-12)
+        assert term.norm_on(loaded) < term.norm
+        n_triples = fp.packing.sizes[0] // 3 if d == 3 else 0
+
+        def subspace(x):      # 0 where m = 0; in 3D each diagonal triple traceless
+            x = x * loaded
+            if n_triples:
+                tri = x[:3 * n_triples].reshape(3, -1)
+                tri -= tri.mean(axis=0)
+            return x
+        v = subspace(rng.standard_normal(m.size))
+        for _ in range(300):
+            w = subspace(term.apply_into(v, fp.apply_A(v)))
+            lam = np.linalg.norm(w) / np.linalg.norm(v)
+            v = w / np.linalg.norm(w)
+        assert 0.5 * bound < lam <= bound, (lam, bound)
