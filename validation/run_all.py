@@ -17,8 +17,8 @@ import sys
 import time
 import traceback
 
-from . import (convergence, friction_angle, friction_diagnosis, hydrostatics, invariance,
-               lube2005_collapse, repose, report, uehara2003_impact)
+from . import (archimedes, convergence, friction_angle, friction_diagnosis, hydrostatics,
+               invariance, lube2005_collapse, repose, report, uehara2003_impact)
 from .framework import Context
 
 CASES = {
@@ -28,6 +28,7 @@ CASES = {
     "lube2005_collapse": lube2005_collapse,
     "uehara2003_impact": uehara2003_impact,
     "hydrostatics": hydrostatics,
+    "archimedes": archimedes,
     "invariance": invariance,
     "convergence": convergence,
 }
