@@ -70,7 +70,10 @@ class Context:
 
     quick: the smallest meaningful version of every case (a smoke test of the suite, minutes).
     reuse: take a measurement from ``runs/validation`` when the same one was made before
-        (same scene, same settings, same code of the case), instead of running it again."""
+        (same scene, same settings, same code of the case) with the same simulator code
+        (``simulator_fingerprint``: the src/ tree), instead of running it again; a measurement
+        made with other code is made again (reusing one from another src/ once mixed
+        measurements of different commits into one report)."""
 
     quick: bool = False
     reuse: bool = False
@@ -99,15 +102,23 @@ class Context:
         """``fn()`` -> dict of JSON-able results, with a "_runs" list of RunRecord dicts;
         cached under runs/validation/CASE/ by a hash of (case, label, params)."""
         path = self.cache / case / f"{key_of(case, label, params)}.json"
+        data = None
         if self.reuse and path.exists():
-            data = json.loads(path.read_text())
-            self.log(f"{case}: {label}: reused {path.relative_to(ROOT)}")
-        else:
+            cached = json.loads(path.read_text())
+            if cached.get("_src") == simulator_fingerprint() != "unknown":
+                data = cached
+                shown = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+                self.log(f"{case}: {label}: reused {shown}")
+            else:
+                self.log(f"{case}: {label}: cached at {cached.get('_commit', 'unrecorded')} "
+                         "with other simulator code (src/): measured again")
+        if data is None:
             t0 = time.perf_counter()
             data = fn()
             data["_wall_total"] = time.perf_counter() - t0
             data["_params"] = params
             data["_commit"] = code_version()
+            data["_src"] = simulator_fingerprint()
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(json.dumps(data, default=json_default))
             self.log(f"{case}: {label}: {data['_wall_total']:.1f} s")
@@ -133,22 +144,47 @@ class Context:
 _VERSION = None
 
 
+def _git(*args) -> str:
+    import subprocess
+    try:
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
+                              timeout=10).stdout
+    except Exception:
+        return ""
+
+
 def code_version() -> str:
     """Short commit of the working tree, with "+dirty" where src/ has uncommitted changes: the
     code a measurement was made with (recorded with each cached measurement)."""
     global _VERSION
     if _VERSION is None:
-        import subprocess
-
-        def git(*args):
-            try:
-                return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
-                                      timeout=10).stdout.strip()
-            except Exception:
-                return ""
-        head = git("rev-parse", "--short", "HEAD") or "unknown"
-        _VERSION = head + ("+dirty" if git("status", "--porcelain", "--", "src") else "")
+        head = _git("rev-parse", "--short", "HEAD").strip() or "unknown"
+        _VERSION = head + ("+dirty" if _git("status", "--porcelain", "--", "src").strip() else "")
     return _VERSION
+
+
+_FINGERPRINT = None
+
+
+def simulator_fingerprint() -> str:
+    """The simulator code a measurement depends on: git's tree hash of src/ at HEAD, plus a
+    hash of the uncommitted changes under src/ (the diff and untracked files' contents), if any;
+    "unknown" without git. Commits that leave src/ alone keep it."""
+    global _FINGERPRINT
+    if _FINGERPRINT is None:
+        tree = _git("rev-parse", "HEAD:src").strip()
+        if not tree:
+            _FINGERPRINT = "unknown"
+            return _FINGERPRINT
+        dirty = _git("diff", "HEAD", "--", "src")
+        for name in _git("ls-files", "--others", "--exclude-standard", "--", "src").split():
+            try:
+                dirty += name + (ROOT / name).read_text(errors="replace")
+            except OSError:
+                dirty += name
+        _FINGERPRINT = tree[:12] + (("+" + hashlib.sha1(dirty.encode()).hexdigest()[:8])
+                                    if dirty else "")
+    return _FINGERPRINT
 
 
 def run_record(case: str, label: str, run) -> dict:

@@ -31,3 +31,42 @@ def test_a_run_of_one_case_keeps_the_others(tmp_path):
         assert text.index("Section of a") < text.index("Section of b")
         assert "2 pass, 0 fail" in text
         assert "carried over from the previous report" in text
+
+
+def test_reuse_takes_only_measurements_made_with_the_same_simulator_code(tmp_path, monkeypatch):
+    """``Context.measure`` with reuse: a cached measurement is taken when it was made with the
+    same src/ (``simulator_fingerprint``), and made again when with other code."""
+    import json
+
+    from validation import framework
+    calls = []
+
+    def fn():
+        calls.append(1)
+        return {"value": len(calls)}
+    monkeypatch.setattr(framework, "_FINGERPRINT", "tree-a")
+    ctx = Context(out=tmp_path, cache=tmp_path, reuse=True)
+    first = ctx.measure("case", "label", {"p": 1}, fn)
+    again = ctx.measure("case", "label", {"p": 1}, fn)
+    assert first["value"] == again["value"] == 1 and len(calls) == 1
+    (path,) = (tmp_path / "case").glob("*.json")
+    assert json.loads(path.read_text())["_src"] == "tree-a"
+    monkeypatch.setattr(framework, "_FINGERPRINT", "tree-b")          # src/ changed
+    changed = ctx.measure("case", "label", {"p": 1}, fn)
+    assert changed["value"] == 2 and len(calls) == 2
+    monkeypatch.setattr(framework, "_FINGERPRINT", "unknown")         # no git: never reused
+    ctx.measure("case", "label", {"p": 1}, fn)
+    assert len(calls) == 3
+
+
+def test_simulator_fingerprint_is_the_src_tree_when_clean():
+    from validation import framework
+    framework._FINGERPRINT = None
+    fp = framework.simulator_fingerprint()
+    tree = framework._git("rev-parse", "HEAD:src").strip()
+    if not tree:
+        assert fp == "unknown"
+    else:
+        assert fp.startswith(tree[:12])
+        clean = not framework._git("status", "--porcelain", "--", "src").strip()
+        assert ("+" in fp) == (not clean)
