@@ -50,7 +50,7 @@ FRICTION_ANGLE = float(np.interp(ALPHA, *zip(*PILE_ANGLE_TABLE_3D[SolverSettings
 UEHARA_PREFACTOR = 0.14
 STOP_FRACTION = 0.05        # stopped: speed below this fraction of v0
 POST_STOP = 0.04            # run on after the stop [s]
-CREEP_TIME = 0.2            # the base run goes on this long after the stop [s]
+CREEP_TIME = 0.4            # the base run goes on this long after the stop [s]
 SAMPLE_DT = 0.005
 T_CAP = 0.6                 # longest run [s]
 EXP_TOL = 0.15              # exponent band (fixed before the first run)
@@ -87,6 +87,18 @@ def impact_scene(ratio, drop, D, h, width, bed, seed=0, extra=()):
     if abs(sc.material.density - rho) > 1e-9:
         raise ValueError(f"{SCENE}: rho_max {sc.material.density} changed; update {CASE}.py")
     return sc, v_start
+
+
+def _late_creep(b):
+    """Least-squares rate of the depth [m/s] over the second half of the time the base run goes
+    on after its stop (from t_stop + CREEP_TIME / 2 to the end), or None without samples there."""
+    t, depth = np.asarray(b["t"]), np.asarray(b["depth"])
+    if b.get("t_stop") is None:
+        return None
+    window = t >= b["t_stop"] + b["t_contact"] + 0.5 * CREEP_TIME - 1e-9
+    if window.sum() < 3:
+        return None
+    return float(np.polyfit(t[window], depth[window], 1)[0])
 
 
 def impact(ctx, ratio, drop, D, h, width, bed, creep=False, seed=0):
@@ -286,6 +298,13 @@ def run(ctx):
                 reference="experiment: at rest", ref_value=0.0, value=b["creep_rate"] * 1000,
                 unit="mm/s", tolerance="info (defect: a resting body keeps sinking)", status="info",
                 error=f"{(b['d_end'] - b['d']) / b['d']:+.0%} of d", section=sec)
+        late = _late_creep(b)
+        if late is not None:
+            ctx.row(case=CASE, quantity=f"sinking rate from {CREEP_TIME / 2:g} s after the stop to "
+                    f"{CREEP_TIME:g} s after it (base run; the row above takes in the end of the "
+                    "deceleration)", reference="experiment: at rest", ref_value=0.0,
+                    value=late * 1000, unit="mm/s", tolerance="info (creep)", status="info",
+                    error=f"{late * 1000:+.2f} mm/s", section=sec)
     conv = [impact(ctx, BASE["ratio"], BASE["drop"], BASE["D"], hh, cfg["resolution"]["width"],
                    cfg["resolution"]["bed"]) for hh in cfg["resolution"]["h"]] \
         if "resolution" in cfg else []
