@@ -70,7 +70,7 @@ def test_3d_dense_sphere_resting_in_a_bed_does_not_creep():
     the next 0.3 s its centre moves by less than 0.1 cell and never strays further than that.
 
     Measured (jitter seeds 0 / 1 / 2): it rests with its bottom 1.9 cells below the surface and
-    moves by at most 0.021 / 0.019 / 0.016 cell, (0.040 / 0.029 / 0.011 before the
+    moves by at most 0.021 / 0.019 / 0.016 cell (0.040 / 0.029 / 0.011 before the
     density correction counted the body; the sand far from it creeps at 0.003 cell/s).
     Before ``Coupling.gather`` it kept sinking at 0.75-0.94 cell/s (0.33-0.36 cell over the
     window, its bottom 3 cells deep at 0.3 s): the grains next to it were carried away from
