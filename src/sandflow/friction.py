@@ -352,7 +352,9 @@ class FrictionProblem:
                       support=None, n_triples=None, lipschitz=None) -> QPResult:
         """``qp.apgd`` on min 1/2 x^T (A2 + D^T E D) x + b^T x over all packed unknowns, feasible
         set of bound m (``projector(m)``: in 3D every cell's diagonal triple traceless), step
-        1 / (lipschitz + coupled.norm), A2 by the stencil kernel and D^T E D by ``coupled``'s
+        1 / lipschitz (default self.lipschitz + coupled.norm; ``solve`` passes the tighter
+        self.lipschitz + coupled.norm_on(m > 0)), A2 by the stencil kernel and D^T E D by
+        ``coupled``'s
         (a ``coupling.CoupledTerm``), as one compiled loop (``qp_kernels.apgd_stencil``: the same
         products and iterates as the Python loop with ``coupled.apply_into(v, apply_A(v))``).
         support: the QP over these sorted unknowns only (b, m, x0 given on them, n_triples
@@ -394,8 +396,8 @@ class FrictionProblem:
         together; so are the inert unknowns of ``coupled``).
 
         With ``coupled`` (``solve_coupled`` on S) the matrix is A2_SS + (D^T E D)_SS (the
-        stencil on a vector 0 off S, ``CoupledTerm.restricted``) and the step 1 / (lipschitz +
-        coupled.norm), as over all unknowns, whose iterates are these on S and exactly 0 off
+        stencil on a vector 0 off S, ``CoupledTerm.restricted``) and the step 1 / ``lipschitz``,
+        as over all unknowns, whose iterates are these on S and exactly 0 off
         it: the projection clamps an unknown of bound 0 to 0 (x_0, every x_k, hence y_k), so
         (A y)_S = A_SS y_S, and the residual, restart test and momentum get nothing from the
         zeros. The iterates agree to rounding (the dot products' sums run over fewer terms)."""
