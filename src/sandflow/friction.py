@@ -354,9 +354,9 @@ class FrictionProblem:
         set of bound m (``projector(m)``: in 3D every cell's diagonal triple traceless), step
         1 / lipschitz (default self.lipschitz + coupled.norm; ``solve`` passes the tighter
         self.lipschitz + coupled.norm_on(m > 0)), A2 by the stencil kernel and D^T E D by
-        ``coupled``'s
-        (a ``coupling.CoupledTerm``), as one compiled loop (``qp_kernels.apgd_stencil``: the same
-        products and iterates as the Python loop with ``coupled.apply_into(v, apply_A(v))``).
+        ``coupled``'s (a ``coupling.CoupledTerm``), as one compiled loop
+        (``qp_kernels.apgd_stencil``: the same products and iterates as the Python loop with
+        ``coupled.apply_into(v, apply_A(v))``).
         support: the QP over these sorted unknowns only (b, m, x0 given on them, n_triples
         their diagonal triples; the others fixed at 0, see ``_solve_on_support``): the
         stencil on a vector that is 0 off them, and the term ``coupled.restricted(support)``.
