@@ -305,7 +305,24 @@ the faces the body covers), below the threshold for a heavy body, and fixed to 0
 
 UPWIND_COURANT = 0.05
 """Face Courant number |u| dt / h of a body's motion above which its face fractions are fully
-upwind; below it they blend linearly into the mean of the two cells (see ``Coupling``)."""
+upwind; below it they blend linearly into the mean of the two cells (see ``Coupling``). On the
+faces normal to gravity they are fully upwind also once |u| >= GRAVITY_KICK_SHARE |g| dt: a body
+at rest on sand is predicted to fall by g dt each step (the QP then holds it), and with the
+Courant number alone shorter steps left those faces mostly centred (a resting body's
+g dt^2 / h is 0.07 at the bodies' step cap, 0.01 at h = 2.5 cm and 5 ms), where partly centred
+fractions let it creep: a 3D sphere 6 cells across, 4x as dense as the sand (h = 2.5 cm, alpha
+0.5, 0.3-0.8 s, seeds 0-2), sank at 0.35-0.41 cell/s with 5 ms steps (0.014-0.094 with its 13 ms
+ones). The horizontal faces keep the Courant blend: there the sign of a resting body's velocity
+is noise, and without the blend resting discs rocked."""
+
+
+GRAVITY_KICK_SHARE = 0.75
+"""See ``UPWIND_COURANT``. 0.75 keeps steps at the bodies' cap (g dt^2 = BODY_GRAVITY_CFL h)
+as they were: there 0.75 g dt exceeds UPWIND_COURANT h / dt, so the Courant rule governs; only
+shorter steps (frame boundaries, a smaller max_dt, fast motion) take the gravity rule. With
+5 ms steps the sphere above now sinks at 0.027 / 0.029 / 0.056 cell/s. (At its own 13 ms steps
+the creep is chaotic: rewriting the blend's expression, the same arithmetic up to rounding,
+moved seed 0 between 0.014, 0.045 and 0.236 cell/s.)"""
 
 
 def _lattice(axes) -> np.ndarray:
@@ -336,6 +353,10 @@ class Coupling:
     def __init__(self, grid: Grid, mask: SolidMask, origin: np.ndarray, bodies, dt: float,
                  density: float, gravity: np.ndarray):
         self.grid, self.mask, self.bodies, self.dt = grid, mask, bodies, dt
+        # face speed above which a face's fraction is fully upwind (``UPWIND_COURANT``)
+        self._blend_speed = [min(UPWIND_COURANT * grid.cell_size / dt,
+                                 GRAVITY_KICK_SHARE * abs(float(g)) * dt if g != 0 else np.inf)
+                             for g in np.asarray(gravity, float)]
         h = grid.cell_size
         d = grid.dim
         self.rho_hd = density * h**d
@@ -416,7 +437,7 @@ class Coupling:
         u = rows_p @ np.asarray(V, float)
         sl = tuple(slice(l, u_) for l, u_ in zip(lo, hi))
         left, right = left.ravel(), right.ravel()
-        theta = np.clip(np.abs(u) * self.dt / (h * UPWIND_COURANT), 0.0, 1.0)
+        theta = np.clip(np.abs(u) / self._blend_speed[a], 0.0, 1.0)
         phi = theta * np.where(u > 0, left, right) + (1.0 - theta) * 0.5 * (left + right)
         phi = phi * self.mask.open_face[a][sl].ravel()
         keep = phi > 0.0
