@@ -296,7 +296,7 @@ def run(ctx):
         b = base[0]
         ctx.row(case=CASE, quantity=f"creep after the stop, base run, over {CREEP_TIME:g} s",
                 reference="experiment: at rest", ref_value=0.0, value=b["creep_rate"] * 1000,
-                unit="mm/s", tolerance="info (defect: a resting body keeps sinking)", status="info",
+                unit="mm/s", tolerance="info (creep)", status="info",
                 error=f"{(b['d_end'] - b['d']) / b['d']:+.0%} of d", section=sec)
         late = _late_creep(b)
         if late is not None:
@@ -535,8 +535,10 @@ def _section(res, ok, f, mu, cfg, c_model, c_ref, conv=(), notes=()):
         f"- The bed is {cfg['width'] / h:.0f} cells ({cfg['width'] / BASE['D']:.1f} base diameters) "
         "wide: the crater rim reaches close to the walls for the larger impacts, so the crater "
         "diameter is a rough, wall-limited measure (information only).\n"
-        "- After it stops the sphere keeps sinking slowly (the creep row, base run; the ends of "
-        "the depth curves). That is far faster than the creep of sand at rest recorded in "
-        "docs/method.md (0.001-0.01 cell/s) and is a defect of resting dense bodies, not part of "
-        "the penetration; d is taken at the stop.\n")
+        "- After the stop (speed below 5% of v0) the base run goes on 0.4 s: the creep rows give "
+        "how far the sphere still sinks, over the whole 0.4 s (it takes in the end of the "
+        "deceleration) and over its second half. Sampled every 5 ms, as here, it sank on at "
+        "4-5 mm/s until the faces normal to gravity went fully upwind at a share of the gravity "
+        "kick (docs/method.md, Known limitations; coupling.GRAVITY_KICK_SHARE); d is taken at "
+        "the stop.\n")
     return "\n".join(L)
