@@ -89,9 +89,11 @@ def test_3d_dense_sphere_resting_in_a_bed_does_not_creep():
     dense as the sand, let go at rest 2 mm above the surface, has settled by t = 0.3 s; over
     the next 0.3 s its centre moves by less than 0.1 cell and never strays further than that.
 
-    Measured (jitter seeds 0 / 1 / 2): it rests with its bottom 1.9 cells below the surface and
-    moves by at most 0.021 / 0.019 / 0.016 cell (0.040 / 0.029 / 0.011 before the
-    density correction counted the body; the sand far from it creeps at 0.003 cell/s).
+    Measured: it rests with its bottom 1.9-2.0 cells below the surface and moves by at most
+    0.079 / 0.024 / 0.008 / 0.073 / 0.012 / 0.063 / 0.089 cell (jitter seeds 0-6, at 5492250;
+    before ``coupling.GRAVITY_KICK_SHARE`` 0.021 / 0.019 / 0.016 / 0.070 / 0.033 / 0.058 /
+    0.085: the same spread, the motion is chaotic and one seed's figure moves with
+    rounding-level changes). The sand far from it creeps at 0.003 cell/s.
     Before ``Coupling.gather`` it kept sinking at 0.75-0.94 cell/s (0.33-0.36 cell over the
     window, its bottom 3 cells deep at 0.3 s): the grains next to it were carried away from
     under it along its surface by the velocities of faces it covers, which the QPs leave
