@@ -242,6 +242,14 @@ def push_particles_out(bodies, x: np.ndarray, v: np.ndarray, margin: float, befo
             body.velocity = body.velocity - body.mass_matrix_inverse() @ impulse
 
 
+def box_corners(centre, half, rotation) -> np.ndarray:
+    """The 2^d corners (2^d x d) of the box of half extents ``half`` turned by ``rotation``
+    about ``centre``."""
+    d = len(centre)
+    signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * d, indexing="ij")).reshape(d, -1).T
+    return np.asarray(centre, float) + (signs * np.asarray(half, float)) @ rotation.T
+
+
 def _box_normal(lo: np.ndarray, hi: np.ndarray, p: np.ndarray):
     """Outward normal and signed distance of the axis-aligned box [lo, hi] at the point p."""
     q = np.maximum(lo - p, 0) + np.maximum(p - hi, 0)
@@ -276,9 +284,7 @@ def wall_contacts(body: RigidBody, size: np.ndarray, boxes=(), slop: float = 0.0
             if sd < r + slop:
                 out.append((body.x - r * n, n, r - sd))
         return out
-    signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * d, indexing="ij")).reshape(d, -1).T
-    corners = body.x + (signs * body.half) @ body.rotation().T
-    for c in corners:
+    for c in box_corners(body.x, body.half, body.rotation()):
         for a in range(d):
             e = np.zeros(d)
             e[a] = 1.0

@@ -11,10 +11,8 @@ from .output import read_frame
 def _box_outline(centre, rotation, half) -> np.ndarray:
     """The outline, projected on the plane of the first and last axes, of a box body: its
     corners' convex hull, counter-clockwise (k x 2)."""
-    d = len(centre)
-    signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * d, indexing="ij")).reshape(d, -1).T
-    pts = (centre + (signs * half) @ rotation.T)[:, [0, d - 1]]
-    return _hull(pts)
+    from .bodies import box_corners
+    return _hull(box_corners(centre, half, rotation)[:, [0, len(centre) - 1]])
 
 
 def _hull(pts: np.ndarray) -> np.ndarray:
