@@ -14,12 +14,45 @@ class Material:
     """Granular material.
 
     density: rho_max, density of packed sand at rest [kg/m^3].
-    alpha: friction coefficient of the method text's Drucker-Prager form ||s||_F <= sqrt(3) alpha p,
-        applied as the box |s_ij| <= alpha p [-]. alpha = 0 is a frictionless granular "liquid".
+    alpha: friction coefficient of the method text's Drucker-Prager form ||s||_F <= sqrt(3) alpha p
+        (eq. 5.4) [-]. alpha = 0 is a frictionless granular "liquid".
+    yield_set: how the yield condition is discretised. "cone": eq. 5.4 itself, sqrt(J2) <= mu p
+        with mu = sqrt(3/2) alpha, one ball per cell (``friction_cone``; isotropic). "box": the
+        thesis's eq. 5.15, |s_ij| <= alpha p per component (``friction``; anisotropic, weak in
+        extension; kept for comparison).
+    wall_friction: Coulomb coefficient of the domain walls and static colliders against the
+        sand, |tau| <= wall_friction sigma_n [-]; None: the sand's own (``mu``).
     """
 
     density: float = 1600.0
     alpha: float = 0.5
+    yield_set: str = "box"
+    wall_friction: float | None = None
+
+    YIELD_SETS = ("cone", "box")
+
+    @property
+    def mu(self) -> float:
+        """The internal friction coefficient tan(theta) of the yield set [-]: the cone's
+        sqrt(J2) <= mu p holds a layer on a slope up to atan(mu); mu = sqrt(3/2) alpha (the box
+        has no single one; the same value is returned for it)."""
+        return float(np.sqrt(1.5) * self.alpha)
+
+    @property
+    def wall_mu(self) -> float:
+        """The walls' Coulomb coefficient: wall_friction, or the sand's own (the cone's mu, the
+        box's alpha, which is what the box always used)."""
+        if self.wall_friction is not None:
+            return float(self.wall_friction)
+        return self.mu if self.yield_set == "cone" else float(self.alpha)
+
+    @staticmethod
+    def alpha_for_friction_angle(angle_deg: float) -> float:
+        """The cone's alpha for an internal friction angle theta [deg]: mu = tan(theta) (a layer
+        on a slope steeper than theta flows, one flatter holds), alpha = sqrt(2/3) tan(theta).
+        (The method text's alpha = sqrt(2/3) sin(theta) gives sqrt(J2) <= sin(theta) p, which
+        arrests flowing sand at atan(sin theta): 26.6 deg for theta = 30 deg.)"""
+        return float(np.sqrt(2.0 / 3.0) * np.tan(np.radians(angle_deg)))
 
     @staticmethod
     def alpha_for_pile_angle(angle_deg: float, flip_ratio: float | None = None,

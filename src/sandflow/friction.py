@@ -174,21 +174,26 @@ class SupportOperator:
                                 np.ascontiguousarray(x, dtype=np.float64))
 
     def solve(self, b, m, n_triples, x0, tol, rtol, max_iter, lipschitz,
-              check_every=5) -> QPResult:
+              check_every=5, ball_k=0) -> QPResult:
         """``qp.apgd`` on min 1/2 x^T A2_SS x + b^T x over the traceless box of bound m (its
-        first 3 n_triples entries the diagonal triples; n_triples = 0: the box |x| <= m), step
-        1/lipschitz, as one compiled loop (``qp_kernels.apgd_csr``; same iterates)."""
+        first 3 n_triples entries the diagonal triples; n_triples = 0: the box |x| <= m; with
+        ball_k > 0 the cone's n_triples balls of ball_k components), step 1/lipschitz, as one
+        compiled loop (``qp_kernels.apgd_csr``; same iterates)."""
         x, it, matvecs, res, tol_used = apgd_csr(
             self.indptr, self.indices, self.data, np.ascontiguousarray(b, dtype=np.float64),
             np.ascontiguousarray(m, dtype=np.float64), int(n_triples),
             np.ascontiguousarray(x0, dtype=np.float64), 1.0 / float(lipschitz), float(tol),
-            float(rtol), int(max_iter), int(check_every))
+            float(rtol), int(max_iter), int(check_every), int(ball_k))
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used))
 
 
 class FrictionProblem:
-    """The friction QP on one solid mask (matrix-free)."""
+    """The friction QP on one solid mask (matrix-free), box yield set (module docstring)."""
+
+    yield_set = "box"
+    ball_k = 0                  # the cone's ball size (``friction_cone``); 0: box / triples
+    _cone_interior = None       # the cone's interior-edge flags for the compiled stencil
 
     def __init__(self, mask: SolidMask):
         self.mask = mask
@@ -282,6 +287,32 @@ class FrictionProblem:
         return cols, coefs
 
     @cached_property
+    def _wall_edges(self) -> list[np.ndarray]:
+        """Per edge pair, the edges that touch a wall face (bounded by the walls' stress)."""
+        grid = self.mask.grid
+        out = []
+        for i, j in grid.edge_pairs:
+            cnt = 0.0
+            for face_axis, other in ((i, j), (j, i)):
+                wf = pad_axis(self.mask.wall_face[face_axis].astype(float), other)
+                n = grid.shape[other] + 1
+                cnt = cnt + take(wf, other, 0, n) + take(wf, other, 1, n + 1)
+            out.append(cnt > 0)
+        return out
+
+    def _n_sets(self, m_first) -> int:
+        """The projection's set count for the first block of bounds ``m_first`` (cells): the
+        3D box's triples or the cone's balls; 0 for the 2D box (a plain box)."""
+        if self.ball_k > 0 or self.mask.grid.dim == 3:
+            return int(np.count_nonzero(m_first > 0)) if m_first is not None else 0
+        return 0
+
+    def _n_cells_sets(self) -> int:
+        if self.ball_k > 0:
+            return self.packing.sizes[0] // self.ball_k
+        return self.packing.sizes[0] // 3 if self.mask.grid.dim == 3 else 0
+
+    @cached_property
     def diagonal(self) -> np.ndarray:
         """diag(A2) = the squared column norms of D2 B (packed like the unknowns)."""
         return np.asarray(self.matrix.multiply(self.matrix).sum(axis=0)).ravel()
@@ -294,12 +325,21 @@ class FrictionProblem:
         """A2 vec composed from the NumPy operators (the definition; used by the tests)."""
         return self.div_adjoint(self.div(vec))
 
-    def bounds(self, alpha, p_cell, p_wall):
-        """Per-unknown bound m >= 0 (|s| <= m), packed like the unknowns."""
+    def bounds(self, alpha, p_cell, p_wall, phi=None, wall_mu=None):
+        """Per-unknown bound m >= 0 (|s| <= m), packed like the unknowns: alpha p on cells and
+        interior edges, wall_mu (default alpha) times the walls' normal stress on the edges
+        that touch walls (the box is bounded by the cell pressures; phi is not used)."""
         k = self.diag_basis.shape[1]
         m_cell = alpha * np.where(self.mask.solid, 0.0, p_cell)
-        m_edges = [alpha * pe for pe in edge_pressure(self.mask, p_cell, p_wall)]
+        mu_wall = alpha if wall_mu is None else wall_mu
+        m_edges = [np.where(on_wall, mu_wall, alpha) * pe for on_wall, pe in
+                   zip(self._wall_edges, edge_pressure(self.mask, p_cell, p_wall))]
         return self.packing.pack([np.broadcast_to(m_cell, (k, *m_cell.shape)), *m_edges])
+
+    def yield_ratio(self, vec, m) -> float:
+        """max |s| / bound over the unknowns of positive bound m (1 on the yield surface)."""
+        on = m > 0
+        return float((np.abs(vec[on]) / m[on]).max(initial=0.0))
 
     def projector(self, m, n_cells=None):
         """Projection onto the feasible set of bound m (a box in 2D; ``TracelessBoxProjector``
@@ -311,7 +351,7 @@ class FrictionProblem:
         return TracelessBoxProjector(m, self.packing.sizes[0] // 3 if n_cells is None else n_cells)
 
     def solve(self, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, coupled=None, rtol=0.0,
-              support=True, compiled=True):
+              support=True, compiled=True, phi=None, wall_mu=None, bounds_out=None):
         """Returns (QPResult, face flux q = q_p + D2 s) (without the coupling's share in q).
 
         coupled: optional rigid-body coupling term (``coupling.CoupledTerm``, kind "s"): its
@@ -325,8 +365,11 @@ class FrictionProblem:
         holds air) when at most ``SUPPORT_FRACTION_MAX`` of them are (with ``coupled``: after
         the inert ones are fixed to 0; then only if ``compiled``). compiled: with ``coupled``,
         run ``qp.apgd``'s loop compiled (on the support or ``solve_coupled``; the same
-        iterates), else the Python ``qp.apgd`` over all unknowns."""
-        m = self.bounds(alpha, p_cell, p_wall)
+        iterates), else the Python ``qp.apgd`` over all unknowns. phi, wall_mu: see ``bounds``;
+        bounds_out: a list that receives the bounds used."""
+        m = self.bounds(alpha, p_cell, p_wall, phi=phi, wall_mu=wall_mu)
+        if bounds_out is not None:
+            bounds_out.append(m)
         lipschitz = self.lipschitz
         if coupled is not None:
             m[coupled.inert] = 0.0
@@ -374,7 +417,7 @@ class FrictionProblem:
         gather, 120 us for the CSR product, 55,135 nonzeros): with it the support path took
         0.240 ms per iteration, no gain."""
         if support is None:
-            n_triples = self.packing.sizes[0] // 3 if self.mask.grid.dim == 3 else 0
+            n_triples = self._n_cells_sets()
             terms, sub = coupled.kernel_arrays(), ()
         else:
             terms, sub = coupled.restricted(support), (support, self.packing.size)
@@ -384,7 +427,7 @@ class FrictionProblem:
             int(n_triples), np.ascontiguousarray(x0, dtype=np.float64),
             1.0 / (self.lipschitz + coupled.norm if lipschitz is None else lipschitz),
             float(tol), float(rtol), int(max_iter),
-            int(check_every), *sub)
+            int(check_every), *sub, ball_k=self.ball_k, interior=self._cone_interior)
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used))
 
@@ -405,15 +448,15 @@ class FrictionProblem:
         x = np.zeros(m.size)
         if support.size == 0:
             return QPResult(x=x, iterations=0, matvecs=0, residual=0.0, converged=True)
-        n_triples = (int(np.count_nonzero(m[:self.packing.sizes[0] // 3] > 0))
-                     if self.mask.grid.dim == 3 else 0)
+        n_triples = self._n_sets(m[:self._n_cells_sets()])
         m_s = np.ascontiguousarray(m[support])
         x0_s = np.ascontiguousarray(np.asarray(x0, dtype=np.float64)[support])
         if coupled is None:
             op = SupportOperator(self.matrix, support)
             b_s = op.adjoint(np.concatenate([np.asarray(f, dtype=np.float64).ravel()
                                              for f in q_p]))
-            res = op.solve(b_s, m_s, n_triples, x0_s, tol, rtol, max_iter, self.lipschitz)
+            res = op.solve(b_s, m_s, n_triples, x0_s, tol, rtol, max_iter, self.lipschitz,
+                           ball_k=self.ball_k)
         else:
             res = self.solve_coupled(self.div_adjoint(q_p)[support], m_s, x0_s, tol, rtol,
                                      max_iter, coupled, support=support, n_triples=n_triples,

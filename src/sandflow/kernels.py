@@ -420,3 +420,109 @@ def pressure_apply_flat(vec, shape, c0, c1, c2, walls):
         return pressure_apply_2d(vec, c0.reshape((nx + 1, ny)), c1.reshape((nx, ny + 1)), walls)
     return pressure_apply_3d(vec, c0.reshape((nx + 1, ny, nz)), c1.reshape((nx, ny + 1, nz)),
                              c2.reshape((nx, ny, nz + 1)), walls)
+
+
+# --------------------------------------------------------------------------------------------
+# The cone yield set's change of variables (``friction_cone``): T maps the cone unknowns v
+# (each cell's deviator in an orthonormal basis, then the wall edges' own shear unknowns) to
+# the box layout w above (diagonal stresses at cells, off-diagonals on edges):
+#   2D: s_xx = -s_yy = m0 / sqrt 2;
+#   3D: (s_xx, s_yy, s_zz) = m0 (1, -1, 0) / sqrt 2 + m1 (1, 1, -2) / sqrt 6;
+#   off-diagonal s_ab on an interior edge (its 4 cells fluid) = the mean of those cells' m_ab,
+#   divided by sqrt 2; on any other edge = its own unknown t'_ab / sqrt 2.
+# The cone's A2 is T^T A2_box T. ``interior``: int8 per edge entry, in the packing's order of
+# the edge arrays. The shape is (nx, ny, nz), nz = 0 in 2D.
+# --------------------------------------------------------------------------------------------
+
+_R2 = 1.0 / np.sqrt(2.0)
+_R6 = 1.0 / np.sqrt(6.0)
+_Q = 0.25 / np.sqrt(2.0)
+
+
+@nb.njit(cache=True)
+def _edge_pair_dims(nx, ny, nz, pair):
+    """(edge array dims, cell steps along the pair's two axes) of pair 0 = (0, 1), 1 = (0, 2),
+    2 = (1, 2); nz = 1 stands for 2D."""
+    if pair == 0:
+        return nx + 1, ny + 1, nz, ny * nz, nz
+    if pair == 1:
+        return nx + 1, ny, nz + 1, ny * nz, 1
+    return nx, ny + 1, nz + 1, nz, 1
+
+
+@nb.njit(cache=True)
+def cone_to_box(v, nx, ny, nz, interior):
+    """w = T v (see above); returns a new array in the box layout."""
+    dim = 2 if nz == 0 else 3
+    nz1 = max(nz, 1)
+    n = nx * ny * nz1
+    kd, kc = (1, 2) if dim == 2 else (3, 5)
+    n_edges = v.size - kc * n
+    w = np.empty(kd * n + n_edges)
+    if dim == 2:
+        for c in range(n):
+            w[c] = _R2 * v[c]
+    else:
+        for c in range(n):
+            a = _R2 * v[c]
+            b = _R6 * v[n + c]
+            w[c] = a + b
+            w[n + c] = b - a
+            w[2 * n + c] = -2.0 * b
+    off = 0
+    for pair in range(1 if dim == 2 else 3):
+        ex, ey, ez, si, sj = _edge_pair_dims(nx, ny, nz1, pair)
+        comp = (kc - 3 + pair) * n if dim == 3 else n
+        for i in range(ex):
+            for j in range(ey):
+                for k in range(ez):
+                    e = off + (i * ey + j) * ez + k
+                    if interior[e] != 0:
+                        # the cell on the edge's high side along both axes of the pair has
+                        # the edge's index (an interior edge is inside the cell grid)
+                        c = (i * ny + j) * nz1 + k
+                        s = v[comp + c] + v[comp + c - si] + v[comp + c - sj] \
+                            + v[comp + c - si - sj]
+                        w[kd * n + e] = _Q * s
+                    else:
+                        w[kd * n + e] = _R2 * v[kc * n + e]
+        off += ex * ey * ez
+    return w
+
+
+@nb.njit(cache=True)
+def box_to_cone(g, nx, ny, nz, interior):
+    """T^T g for a vector g in the box layout; returns a new array in the cone layout."""
+    dim = 2 if nz == 0 else 3
+    nz1 = max(nz, 1)
+    n = nx * ny * nz1
+    kd, kc = (1, 2) if dim == 2 else (3, 5)
+    n_edges = g.size - kd * n
+    out = np.zeros(kc * n + n_edges)
+    if dim == 2:
+        for c in range(n):
+            out[c] = _R2 * g[c]
+    else:
+        for c in range(n):
+            out[c] = _R2 * (g[c] - g[n + c])
+            out[n + c] = _R6 * ((g[c] + g[n + c]) - 2.0 * g[2 * n + c])
+    off = 0
+    for pair in range(1 if dim == 2 else 3):
+        ex, ey, ez, si, sj = _edge_pair_dims(nx, ny, nz1, pair)
+        comp = (kc - 3 + pair) * n if dim == 3 else n
+        for i in range(ex):
+            for j in range(ey):
+                for k in range(ez):
+                    e = off + (i * ey + j) * ez + k
+                    ge = g[kd * n + e]
+                    if interior[e] != 0:
+                        c = (i * ny + j) * nz1 + k
+                        q = _Q * ge
+                        out[comp + c] += q
+                        out[comp + c - si] += q
+                        out[comp + c - sj] += q
+                        out[comp + c - si - sj] += q
+                    else:
+                        out[kc * n + e] = _R2 * ge
+        off += ex * ey * ez
+    return out

@@ -19,8 +19,8 @@ import numba as nb
 import numpy as np
 
 from .coupling import _coupled_apply
-from .kernels import (csr_normal_apply_into, friction_apply_2d, friction_apply_3d,
-                      pressure_apply_flat)
+from .kernels import (box_to_cone, cone_to_box, csr_normal_apply_into, friction_apply_2d,
+                      friction_apply_3d, pressure_apply_flat)
 
 
 @nb.njit(cache=True, inline="always")
@@ -96,6 +96,52 @@ def traceless_residual(x, Ax, b, m, n_triples, work):
     for i in range(x.size):
         work[i] = x[i] - (Ax[i] + b[i])
     project_traceless_into(work, m, n_triples, work)
+    r = 0.0
+    for i in range(x.size):
+        r = max(r, abs(x[i] - work[i]))
+    return r
+
+
+@nb.njit(cache=True)
+def project_balls_into(v, m, n_balls, k, out):
+    """out = P(v) for the ball set of the cone yield (``friction_cone``): the first k n entries
+    hold n balls of k components, stored as k blocks of n (component j of ball c at j n + c);
+    ball c is projected onto {|x| <= m[c]} (Euclidean norm; the radius is read from the first
+    block), i.e. scaled by min(1, m[c] / |x|); the rest are clipped to [-m, m]. v and out may
+    be the same."""
+    n = n_balls
+    for c in range(n):
+        r = m[c]
+        if r <= 0.0:
+            for j in range(k):
+                out[j * n + c] = 0.0
+            continue
+        sq = 0.0
+        for j in range(k):
+            sq += v[j * n + c] * v[j * n + c]
+        scale = 1.0
+        if sq > r * r:
+            scale = r / np.sqrt(sq)
+        for j in range(k):
+            out[j * n + c] = scale * v[j * n + c]
+    for i in range(k * n, v.size):
+        out[i] = _clip(v[i], -m[i], m[i])
+
+
+@nb.njit(cache=True)
+def ball_gradient_step(y, Ay, b, inv_L, m, n_balls, k, out):
+    """out = P(y - (A y + b) / L) for the ball set."""
+    for i in range(y.size):
+        out[i] = y[i] - (Ay[i] + b[i]) * inv_L
+    project_balls_into(out, m, n_balls, k, out)
+
+
+@nb.njit(cache=True)
+def ball_residual(x, Ax, b, m, n_balls, k, work):
+    """||x - P(x - (A x + b))||_inf for the ball set (``work``: scratch of x's size)."""
+    for i in range(x.size):
+        work[i] = x[i] - (Ax[i] + b[i])
+    project_balls_into(work, m, n_balls, k, work)
     r = 0.0
     for i in range(x.size):
         r = max(r, abs(x[i] - work[i]))
@@ -231,24 +277,40 @@ def friction_apply_flat(x, shape, c0, c1, c2):
 
 
 @nb.njit(cache=True)
-def _friction_operator(x, out, indptr, indices, data, shape, c0, c1, c2, coupled, cp, var, full):
+def cone_apply_flat(x, shape, c0, c1, c2, interior):
+    """The cone yield set's A2 x = T^T A2_box T x (``kernels.cone_to_box``, ``box_to_cone``;
+    ``friction_apply_flat`` in the middle), a new array."""
+    nx, ny, nz = shape
+    w = cone_to_box(x, nx, ny, nz, interior)
+    return box_to_cone(friction_apply_flat(w, shape, c0, c1, c2), nx, ny, nz, interior)
+
+
+@nb.njit(cache=True)
+def _friction_operator(x, out, indptr, indices, data, shape, c0, c1, c2, cone, interior,
+                       coupled, cp, var, full):
     """A x for ``apgd_friction``'s operator: A = G^T G for the CSR matrix G (indptr, indices,
     data) when indptr is not empty, computed into ``out`` (which must not be x); else A = A2 by
     the stencil (``friction_apply_flat``), over all unknowns when ``var`` is empty (a new
     array: copying it into ``out``, a Numba slice assignment, cost twice the product, 105
     against 55 us on 51,776 unknowns), or restricted to the unknowns ``var`` (x and out on
     var, the others 0: full[var] = x, then (A2 full)[var] into ``out``; ``full`` a scratch
-    vector of all unknowns, 0 off var); when ``coupled``, plus the bodies' term D^T E D
-    (``coupling._coupled_apply`` with the arrays ``cp`` of a ``CoupledTerm``, indexed like x).
-    Returns the array holding A x."""
+    vector of all unknowns, 0 off var); with ``cone`` the stencil is the cone yield set's
+    (``cone_apply_flat`` with the edges' ``interior`` flags); when ``coupled``, plus the bodies'
+    term D^T E D (``coupling._coupled_apply`` with the arrays ``cp`` of a ``CoupledTerm``,
+    indexed like x). Returns the array holding A x."""
     if indptr.size > 0:
         csr_normal_apply_into(indptr, indices, data, x, out)
     elif var.size > 0:
         for k in range(var.size):
             full[var[k]] = x[k]
-        a = friction_apply_flat(full, shape, c0, c1, c2)
+        if cone:
+            a = cone_apply_flat(full, shape, c0, c1, c2, interior)
+        else:
+            a = friction_apply_flat(full, shape, c0, c1, c2)
         for k in range(var.size):
             out[k] = a[var[k]]
+    elif cone:
+        out = cone_apply_flat(x, shape, c0, c1, c2, interior)
     else:
         out = friction_apply_flat(x, shape, c0, c1, c2)
     if coupled:
@@ -258,19 +320,24 @@ def _friction_operator(x, out, indptr, indices, data, shape, c0, c1, c2, coupled
 
 
 @nb.njit(cache=True)
-def _residual(x, Ax, b, box, lo, m, n_triples, work):
+def _residual(x, Ax, b, box, lo, m, n_triples, ball_k, work):
     """The natural residual ||x - P(x - (A x + b))||_inf: ``box_residual`` on [lo, m] when
-    ``box`` (n_triples = 0, lo = -m), else ``traceless_residual``."""
+    ``box`` (n_triples = 0, ball_k = 0, lo = -m), ``ball_residual`` when ball_k > 0 (n_triples
+    balls of ball_k components), else ``traceless_residual``."""
     if box:
         return box_residual(x, Ax, b, lo, m)
+    if ball_k > 0:
+        return ball_residual(x, Ax, b, m, n_triples, ball_k, work)
     return traceless_residual(x, Ax, b, m, n_triples, work)
 
 
 @nb.njit(cache=True)
-def apgd_friction(indptr, indices, data, shape, c0, c1, c2, coupled, cp, var, full, b, m,
-                  n_triples, x0, inv_L, tol, rtol, max_iter, check_every):
+def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, coupled, cp, var,
+                  full, b, m, n_triples, ball_k, x0, inv_L, tol, rtol, max_iter, check_every):
     """``qp.apgd`` on min 1/2 x^T A x + b^T x over the traceless-box set of bound m with n_triples
-    triples (n_triples = 0: the box |x_i| <= m_i), A given as in ``_friction_operator``
+    triples (n_triples = 0: the box |x_i| <= m_i), or with ball_k > 0 over the ball set of
+    n_triples balls of ball_k components (``project_balls_into``), A given as in
+    ``_friction_operator``
     (G^T G for a CSR G, or the stencil A2 on the grid ``shape`` with flattened face classes
     c0, c1, c2, restricted to the unknowns ``var`` unless it is empty; plus the coupling term
     D^T E D when ``coupled``), as one compiled loop: the same iterates and stopping rule as
@@ -284,13 +351,17 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, coupled, cp, var, fu
     Returns (x, iterations, matvecs, residual, the tolerance used)."""
     n = b.size
     x = np.empty(n)
-    project_traceless_into(x0, m, n_triples, x)
-    box = n_triples == 0      # then the one-pass box steps (``BoxProjector``'s, same arithmetic)
+    if ball_k > 0:
+        project_balls_into(x0, m, n_triples, ball_k, x)
+    else:
+        project_traceless_into(x0, m, n_triples, x)
+    # box: the one-pass box steps (``BoxProjector``'s, same arithmetic)
+    box = n_triples == 0 and ball_k == 0
     lo = -m
-    Ax = _friction_operator(x, np.empty(n), indptr, indices, data, shape, c0, c1, c2, coupled, cp,
-                            var, full)
+    Ax = _friction_operator(x, np.empty(n), indptr, indices, data, shape, c0, c1, c2, cone,
+                            interior, coupled, cp, var, full)
     work = np.empty(n)
-    res = _residual(x, Ax, b, box, lo, m, n_triples, work)
+    res = _residual(x, Ax, b, box, lo, m, n_triples, ball_k, work)
     tol = max(tol, rtol * res)
     y = x.copy()
     Ay = Ax.copy()
@@ -304,18 +375,20 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, coupled, cp, var, fu
         it += 1
         if box:
             box_gradient_step(y, Ay, b, inv_L, lo, m, xn)
+        elif ball_k > 0:
+            ball_gradient_step(y, Ay, b, inv_L, m, n_triples, ball_k, xn)
         else:
             traceless_gradient_step(y, Ay, b, inv_L, m, n_triples, xn)
-        Axn = _friction_operator(xn, Axn, indptr, indices, data, shape, c0, c1, c2, coupled, cp,
-                                 var, full)
+        Axn = _friction_operator(xn, Axn, indptr, indices, data, shape, c0, c1, c2, cone,
+                                 interior, coupled, cp, var, full)
         t = fista_momentum(x, Ax, xn, Axn, y, Ay, t)
         x, xn = xn, x
         Ax, Axn = Axn, Ax
         checked = it % every == 0
         if checked:
-            res = _residual(x, Ax, b, box, lo, m, n_triples, work)
+            res = _residual(x, Ax, b, box, lo, m, n_triples, ball_k, work)
     if not checked:
-        res = _residual(x, Ax, b, box, lo, m, n_triples, work)
+        res = _residual(x, Ax, b, box, lo, m, n_triples, ball_k, work)
     return x, it, it + 1, res, tol
 
 
@@ -331,24 +404,32 @@ _NO_GRID = ((0, 0, 0), np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int8),
             np.zeros(0, dtype=np.int8))
 
 
+_NOT_CONE = (False, np.zeros(0, dtype=np.int8))
+
+
 def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_iter,
-             check_every):
+             check_every, ball_k=0):
     """``apgd_friction`` for A = G^T G (G in CSR form: indptr, indices, data)
-    without coupling: ``qp.apgd``'s iterates over the traceless-box set of bound m.
-    Returns (x, iterations, matvecs, residual, the tolerance used)."""
-    return apgd_friction(indptr, indices, data, *_NO_GRID, False, NO_COUPLING, *_ALL, b, m,
-                         n_triples, x0, inv_L, tol, rtol, max_iter, check_every)
+    without coupling: ``qp.apgd``'s iterates over the traceless-box set of bound m (ball_k > 0:
+    the ball set of n_triples balls). Returns (x, iterations, matvecs, residual, the tolerance
+    used)."""
+    return apgd_friction(indptr, indices, data, *_NO_GRID, *_NOT_CONE, False, NO_COUPLING,
+                         *_ALL, b, m, n_triples, int(ball_k), x0, inv_L, tol, rtol, max_iter,
+                         check_every)
 
 
 def apgd_stencil(shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, tol, rtol,
-                 max_iter, check_every, var=None, n_full=0):
+                 max_iter, check_every, var=None, n_full=0, ball_k=0, interior=None):
     """``apgd_friction`` for A = A2 by the stencil (plus the coupling term ``cp`` when
     ``coupled``), over all unknowns, or when ``var`` is given over those of its (sorted)
     indices into the n_full unknowns only (b, m, x0 and ``cp`` indexed like var, the others
-    fixed at 0). Returns (x, iterations, matvecs, residual, the tolerance used)."""
+    fixed at 0). With ``interior`` (the edges' flags) the cone yield set's stencil and, with
+    ball_k > 0, its ball set. Returns (x, iterations, matvecs, residual, the tolerance used)."""
     sub = _ALL if var is None else (np.ascontiguousarray(var, dtype=np.int64), np.zeros(n_full))
-    return apgd_friction(*_NO_CSR, shape, c0, c1, c2, coupled, cp, *sub, b, m, n_triples, x0,
-                         inv_L, tol, rtol, max_iter, check_every)
+    cone = _NOT_CONE if interior is None else (True, np.ascontiguousarray(interior,
+                                                                           dtype=np.int8))
+    return apgd_friction(*_NO_CSR, shape, c0, c1, c2, *cone, coupled, cp, *sub, b, m, n_triples,
+                         int(ball_k), x0, inv_L, tol, rtol, max_iter, check_every)
 
 
 # ---- MPRGP on the pressure operator, the whole loop compiled ---------------------------------

@@ -20,6 +20,7 @@ import numpy as np
 
 from .density import DensityCorrection
 from .friction import FrictionProblem
+from .friction_cone import ConeFrictionProblem
 from .grid import Grid, SolidMask
 from .pressure import PressureProblem
 
@@ -35,14 +36,14 @@ class Region:
     density: DensityCorrection
 
     @classmethod
-    def build(cls, domain: SolidMask, lo, hi) -> "Region":
+    def build(cls, domain: SolidMask, lo, hi, yield_set: str = "box") -> "Region":
         lo, hi = tuple(int(v) for v in lo), tuple(int(v) for v in hi)
         g = domain.grid
         grid = Grid(tuple(b - a for a, b in zip(lo, hi)), g.cell_size)
         solid = domain.solid[tuple(slice(a, b) for a, b in zip(lo, hi))]
         mask = SolidMask(grid, solid)
-        return cls(lo, hi, grid, mask, PressureProblem(mask), FrictionProblem(mask),
-                   DensityCorrection(mask))
+        friction = ConeFrictionProblem(mask) if yield_set == "cone" else FrictionProblem(mask)
+        return cls(lo, hi, grid, mask, PressureProblem(mask), friction, DensityCorrection(mask))
 
     @property
     def origin(self) -> np.ndarray:
@@ -85,8 +86,10 @@ def stress_layouts(grid: Grid):
 class RegionCache:
     """Chooses the active region for a set of particle positions and caches the regions."""
 
-    def __init__(self, domain: SolidMask, margin: int = 3, quantum: int = 4, size: int = 4):
+    def __init__(self, domain: SolidMask, margin: int = 3, quantum: int = 4, size: int = 4,
+                 yield_set: str = "box"):
         self.domain = domain
+        self.yield_set = yield_set
         self.margin, self.quantum, self.size = max(int(margin), 2), quantum, size
         self._cache: dict = {}
 
@@ -106,7 +109,7 @@ class RegionCache:
         key = self.box(x)
         reg = self._cache.pop(key, None)
         if reg is None:
-            reg = Region.build(self.domain, *key)
+            reg = Region.build(self.domain, *key, yield_set=self.yield_set)
             if len(self._cache) >= self.size:
                 self._cache.pop(next(iter(self._cache)))
         self._cache[key] = reg

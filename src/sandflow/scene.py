@@ -159,16 +159,29 @@ def parse_scene(data: dict) -> Scene:
     settings = _parse_solver(_table(data, "solver"))
 
     mat = _table(data, "material")
-    _check_keys("material", mat, {"density", "alpha", "friction_angle"})
+    _check_keys("material", mat, {"density", "alpha", "friction_angle", "yield",
+                                  "wall_friction"})
     density = float(_number("material", "density", mat.get("density", 1600.0), low=0, low_open=True))
+    yield_set = mat.get("yield", Material.yield_set)
+    if yield_set not in Material.YIELD_SETS:
+        raise SceneError(f"[material] yield = {yield_set!r}: must be one of "
+                         + ", ".join(f'"{y}"' for y in Material.YIELD_SETS))
     if "alpha" in mat and "friction_angle" in mat:
         raise SceneError("[material] alpha and friction_angle: give one of them, not both")
     if "friction_angle" in mat:
-        angle = _number("material", "friction_angle", mat["friction_angle"], low=0, high=80)
-        alpha = Material.alpha_for_pile_angle(angle, settings.flip_ratio, dim=dim)
+        if yield_set == "cone":
+            angle = _number("material", "friction_angle", mat["friction_angle"], low=0,
+                            high=80)
+            alpha = Material.alpha_for_friction_angle(angle)
+        else:
+            angle = _number("material", "friction_angle", mat["friction_angle"], low=0, high=80)
+            alpha = Material.alpha_for_pile_angle(angle, settings.flip_ratio, dim=dim)
     else:
         alpha = float(_number("material", "alpha", mat.get("alpha", 0.5), low=0, high=5))
-    material = Material(density=density, alpha=alpha)
+    wall = mat.get("wall_friction")
+    if wall is not None:
+        wall = float(_number("material", "wall_friction", wall, low=0, high=10))
+    material = Material(density=density, alpha=alpha, yield_set=yield_set, wall_friction=wall)
 
     tim = _table(data, "time", required=True)
     _check_keys("time", tim, {"end", "fps"})

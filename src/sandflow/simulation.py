@@ -140,7 +140,7 @@ class FrameStats:
         self.sums = {"pressure_iterations": 0, "friction_iterations": 0, "density_iterations": 0}
         self.maxes = {"staggered_iterations": 0, "pressure_residual": 0.0,
                       "friction_residual": 0.0, "density_residual": 0.0, "max_phi": 0.0,
-                      "max_phi_predicted": 0.0}
+                      "max_phi_predicted": 0.0, "yield_ratio": 0.0}
         self.phase = {"transfer": 0.0, "density": 0.0, "friction": 0.0, "pressure": 0.0}
 
     def add(self, st: StepStats) -> None:
@@ -165,6 +165,7 @@ class FrameStats:
             "density_residual_max": self.maxes["density_residual"],
             "max_phi": self.maxes["max_phi"],
             "max_phi_predicted": self.maxes["max_phi_predicted"],
+            "yield_ratio_max": self.maxes["yield_ratio"],
             "phase_times": self.phase,
             "wall_time": wall,
             "wall_total": wall_total,

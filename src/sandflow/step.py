@@ -69,10 +69,13 @@ class Model:
             self.gravity = tuple([0.0] * (self.grid.dim - 1) + [-9.81])
         self.gravity = np.asarray(self.gravity, float)
         self.mask = SolidMask(self.grid, solid_cells(self.grid, self.colliders))
-        self.full_region = Region.build(self.mask, (0,) * self.grid.dim, self.grid.shape)
+        yield_set = self.material.yield_set
+        self.full_region = Region.build(self.mask, (0,) * self.grid.dim, self.grid.shape,
+                                        yield_set=yield_set)
         self.pressure = self.full_region.pressure      # whole-domain packing of the warm starts
         self.friction = self.full_region.friction
-        self.regions = RegionCache(self.mask, margin=self.settings.region_margin)
+        self.regions = RegionCache(self.mask, margin=self.settings.region_margin,
+                                   yield_set=yield_set)
 
     @property
     def scale(self) -> float:
@@ -208,6 +211,7 @@ class StepStats:
     density_residual: float = 0.0
     max_phi: float = 0.0
     max_phi_predicted: float = 0.0
+    yield_ratio: float = 0.0        # max |s| / bound against the final pressure (1: on the yield surface)
     region_cells: int = 0
     times: dict = field(default_factory=lambda: {"transfer": 0.0, "density": 0.0,
                                                  "friction": 0.0, "pressure": 0.0})
@@ -277,9 +281,12 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
     p_layout, s_layout = pressure_layouts(grid.dim), stress_layouts(grid)
     p = (np.zeros(pressure.packing.size) if state.pressure is None else
          _crop_packed(model.pressure, pressure, region, state.pressure, p_layout) * to_hat)
+    if state.stress is not None and state.stress.size != model.friction.packing.size:
+        state.stress = None     # a warm start of the other yield set (a resumed run)
     u = (np.zeros(friction.packing.size) if state.stress is None else
          _crop_packed(model.friction, friction, region, state.stress, s_layout) * to_hat)
     alpha = model.material.alpha
+    wall_mu = model.material.wall_friction
     q_prev = None
     q = q0
     # inexact staggered passes: before the last pass the QPs need only be as accurate as the
@@ -301,7 +308,8 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
                 q_p = [w * (a - w * g) + qb - kg
                        for w, a, g, qb, kg in zip(W, q0, grad_p, qb_energy, k_gp)]
             fres, _ = friction.solve(q_p, alpha, p_cell, p_wall, u, s.friction_tol,
-                                     s.max_qp_iterations, f_term, rtol)
+                                     s.max_qp_iterations, f_term, rtol, phi=fields.phi,
+                                     wall_mu=wall_mu)
             u = fres.x
             stats.friction_iterations += fres.iterations
             stats.friction_residual = fres.residual
@@ -330,6 +338,13 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
             if stats.staggered_change < s.staggered_tol:
                 final = True        # converged: one more pass at the full tolerances
         q_prev = q
+    if alpha > 0:
+        # the stress was bounded by the previous pass's pressure: how far the final one moved it
+        p_cell, p_wall = pressure.unpack(p)
+        m_final = friction.bounds(alpha, p_cell, p_wall, phi=fields.phi, wall_mu=wall_mu)
+        if coupling is not None and f_term is not None:
+            m_final[f_term.inert] = 0.0
+        stats.yield_ratio = friction.yield_ratio(u, m_final)
     state.pressure = _paste_packed(model.pressure, pressure, region, p / to_hat, p_layout)
     state.stress = _paste_packed(model.friction, friction, region, u / to_hat, s_layout)
     phi_next = phi_total - divergence(mask, q)

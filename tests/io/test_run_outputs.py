@@ -15,7 +15,7 @@ from tinyrun import cli, cli_env, tiny_scene
 LOG_KEYS = {"frame", "t", "steps", "frame_steps", "dt_min", "dt_max", "pressure_iterations",
             "friction_iterations", "density_iterations", "staggered_iterations_max",
             "pressure_residual_max", "friction_residual_max", "density_residual_max", "max_phi",
-            "max_phi_predicted", "phase_times", "wall_time", "wall_total"}
+            "max_phi_predicted", "yield_ratio_max", "phase_times", "wall_time", "wall_total"}
 
 
 def test_log_has_one_line_per_frame(tmp_path):
