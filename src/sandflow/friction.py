@@ -33,8 +33,8 @@ from .kernels import csr_normal_apply, csr_transpose_apply, face_classes, fricti
 from .operators import stress_div, stress_div_adjoint
 from .packing import Packing
 from .qp import BoxProjector, QPResult, apgd
-from .qp_kernels import (apgd_csr, apgd_stencil, project_traceless_into, traceless_gradient_step,
-                         traceless_residual)
+from .qp_kernels import (NO_COUPLING, apgd_csr, apgd_stencil, project_traceless_into,
+                         traceless_gradient_step, traceless_residual)
 
 
 def project_traceless_box(y, m):
@@ -194,6 +194,7 @@ class FrictionProblem:
     yield_set = "box"
     ball_k = 0                  # the cone's ball size (``friction_cone``); 0: box / triples
     _cone_interior = None       # the cone's interior-edge flags for the compiled stencil
+    _n_box = 0                  # the cone's box-layout size (the layout its product composes)
 
     def __init__(self, mask: SolidMask):
         self.mask = mask
@@ -377,7 +378,9 @@ class FrictionProblem:
         few_loaded = np.count_nonzero(m) <= SUPPORT_FRACTION_MAX[self.mask.grid.dim] * m.size
         if support and few_loaded and (coupled is None or compiled):
             res = self._solve_on_support(q_p, m, x0, tol, max_iter, rtol, coupled, lipschitz)
-        elif coupled is not None and compiled:
+        elif (coupled is not None or self.ball_k > 0) and compiled:
+            # the cone (``friction_cone``) always runs its compiled loop: its product composes
+            # three kernels, whose temporaries the loop allocates once
             res = self.solve_coupled(self.div_adjoint(q_p), m, x0, tol, rtol, max_iter, coupled,
                                      lipschitz=lipschitz)
         else:
@@ -416,18 +419,26 @@ class FrictionProblem:
         support's columns (``SupportOperator``: 44 + 15 us for the stencil with the scatter and
         gather, 120 us for the CSR product, 55,135 nonzeros): with it the support path took
         0.240 ms per iteration, no gain."""
-        if support is None:
+        if coupled is None:
+            terms = NO_COUPLING
+            sub = () if support is None else (support, self.packing.size)
+            if support is None:
+                n_triples = self._n_cells_sets()
+        elif support is None:
             n_triples = self._n_cells_sets()
             terms, sub = coupled.kernel_arrays(), ()
         else:
             terms, sub = coupled.restricted(support), (support, self.packing.size)
+        if lipschitz is None:
+            lipschitz = self.lipschitz + (0.0 if coupled is None else coupled.norm)
         x, it, matvecs, res, tol_used = apgd_stencil(
-            *self._flat_args, True, terms,
+            *self._flat_args, coupled is not None, terms,
             np.ascontiguousarray(b, dtype=np.float64), np.ascontiguousarray(m, dtype=np.float64),
             int(n_triples), np.ascontiguousarray(x0, dtype=np.float64),
-            1.0 / (self.lipschitz + coupled.norm if lipschitz is None else lipschitz),
+            1.0 / lipschitz,
             float(tol), float(rtol), int(max_iter),
-            int(check_every), *sub, ball_k=self.ball_k, interior=self._cone_interior)
+            int(check_every), *sub, ball_k=self.ball_k, interior=self._cone_interior,
+            n_box=self._n_box)
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used))
 

@@ -149,6 +149,7 @@ class ConeFrictionProblem(FrictionProblem):
         self._shape3 = (tuple(int(n) for n in grid.shape) + (0,))[:3]
         self._flat_args = self.box._flat_args
         self._cone_interior = self._interior_flat
+        self._n_box = self.box_packing.size
         self._matrix = None
 
     # ---- the change of variables T ---------------------------------------------------------
@@ -243,7 +244,7 @@ class ConeFrictionProblem(FrictionProblem):
         """A2 vec = T^T A2_box T vec (compiled; same as ``apply_A_reference`` to rounding)."""
         shape, c0, c1, c2 = self._flat_args
         return cone_apply_flat(np.ascontiguousarray(vec, dtype=np.float64), shape, c0, c1, c2,
-                               self._interior_flat)
+                               self._interior_flat, self.box_packing.size)
 
     def bounds(self, alpha, p_cell, p_wall, phi=None, wall_mu=None):
         """Per-unknown bound (packed like the unknowns): sqrt(3) alpha p~ on each cell's ball

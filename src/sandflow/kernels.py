@@ -254,6 +254,16 @@ def _friction_adjoint_2d(f0, f1, ou, ot):
 
 
 @nb.njit(cache=True)
+def friction_apply_2d_into(vec, out, f0, f1, c0, c1):
+    """``friction_apply_2d`` into ``out`` with the face scratch arrays f0 (nx+1, ny), f1
+    (nx, ny+1) given (no allocation)."""
+    nx, ny = c1.shape[0], c0.shape[1]
+    n = nx * ny
+    _friction_faces_2d(vec[:n].reshape((nx, ny)), vec[n:].reshape((nx + 1, ny + 1)), c0, c1, f0, f1)
+    _friction_adjoint_2d(f0, f1, out[:n].reshape((nx, ny)), out[n:].reshape((nx + 1, ny + 1)))
+
+
+@nb.njit(cache=True)
 def friction_apply_2d(vec, c0, c1):
     """B^T D2^T D2 B vec in 2D (unknowns [u (1, nx, ny), s_xy (nx+1, ny+1)])."""
     nx, ny = c1.shape[0], c0.shape[1]
@@ -262,10 +272,7 @@ def friction_apply_2d(vec, c0, c1):
     if vec.size != n + e:
         raise ValueError("vector size does not match the grid")
     out = np.empty_like(vec)
-    f0 = np.empty((nx + 1, ny))
-    f1 = np.empty((nx, ny + 1))
-    _friction_faces_2d(vec[:n].reshape((nx, ny)), vec[n:].reshape((nx + 1, ny + 1)), c0, c1, f0, f1)
-    _friction_adjoint_2d(f0, f1, out[:n].reshape((nx, ny)), out[n:].reshape((nx + 1, ny + 1)))
+    friction_apply_2d_into(vec, out, np.empty((nx + 1, ny)), np.empty((nx, ny + 1)), c0, c1)
     return out
 
 
@@ -341,23 +348,18 @@ def _friction_adjoint_3d(f0, f1, f2, o0, o1, o2, e01, e02, e12):
 
 
 @nb.njit(cache=True)
-def friction_apply_3d(vec, c0, c1, c2):
-    """B^T D2^T D2 B vec in 3D (unknowns [s_diag (3, *cells), s_01, s_02, s_12 edge arrays])."""
+def friction_apply_3d_into(vec, out, f0, f1, f2, c0, c1, c2):
+    """``friction_apply_3d`` into ``out`` with the face scratch arrays f0, f1, f2 (face shapes)
+    given (no allocation)."""
     nx, ny, nz = c1.shape[0], c0.shape[1], c0.shape[2]
     n = nx * ny * nz
     m01 = (nx + 1) * (ny + 1) * nz
     m02 = (nx + 1) * ny * (nz + 1)
     m12 = nx * (ny + 1) * (nz + 1)
-    if vec.size != 3 * n + m01 + m02 + m12:
-        raise ValueError("vector size does not match the grid")
-    out = np.empty_like(vec)
     o01 = 3 * n
     o02 = o01 + m01
     o12 = o02 + m02
     o_end = o12 + m12
-    f0 = np.empty((nx + 1, ny, nz))
-    f1 = np.empty((nx, ny + 1, nz))
-    f2 = np.empty((nx, ny, nz + 1))
     _friction_faces_3d(vec[:n].reshape((nx, ny, nz)), vec[n:2 * n].reshape((nx, ny, nz)),
                        vec[2 * n:3 * n].reshape((nx, ny, nz)),
                        vec[o01:o02].reshape((nx + 1, ny + 1, nz)),
@@ -369,6 +371,21 @@ def friction_apply_3d(vec, c0, c1, c2):
                          out[o01:o02].reshape((nx + 1, ny + 1, nz)),
                          out[o02:o12].reshape((nx + 1, ny, nz + 1)),
                          out[o12:o_end].reshape((nx, ny + 1, nz + 1)))
+
+
+@nb.njit(cache=True)
+def friction_apply_3d(vec, c0, c1, c2):
+    """B^T D2^T D2 B vec in 3D (unknowns [s_diag (3, *cells), s_01, s_02, s_12 edge arrays])."""
+    nx, ny, nz = c1.shape[0], c0.shape[1], c0.shape[2]
+    n = nx * ny * nz
+    m01 = (nx + 1) * (ny + 1) * nz
+    m02 = (nx + 1) * ny * (nz + 1)
+    m12 = nx * (ny + 1) * (nz + 1)
+    if vec.size != 3 * n + m01 + m02 + m12:
+        raise ValueError("vector size does not match the grid")
+    out = np.empty_like(vec)
+    friction_apply_3d_into(vec, out, np.empty((nx + 1, ny, nz)), np.empty((nx, ny + 1, nz)),
+                           np.empty((nx, ny, nz + 1)), c0, c1, c2)
     return out
 
 
@@ -440,89 +457,152 @@ _Q = 0.25 / np.sqrt(2.0)
 
 
 @nb.njit(cache=True)
-def _edge_pair_dims(nx, ny, nz, pair):
-    """(edge array dims, cell steps along the pair's two axes) of pair 0 = (0, 1), 1 = (0, 2),
-    2 = (1, 2); nz = 1 stands for 2D."""
-    if pair == 0:
-        return nx + 1, ny + 1, nz, ny * nz, nz
-    if pair == 1:
-        return nx + 1, ny, nz + 1, ny * nz, 1
-    return nx, ny + 1, nz + 1, nz, 1
+def _cone_to_box_2d(m0, m1, t, inner, u, e):
+    nx, ny = m0.shape
+    for i in range(nx):
+        for j in range(ny):
+            u[i, j] = _R2 * m0[i, j]
+    for i in range(nx + 1):
+        for j in range(ny + 1):
+            if inner[i, j]:
+                e[i, j] = _Q * ((m1[i, j] + m1[i - 1, j]) + (m1[i, j - 1] + m1[i - 1, j - 1]))
+            else:
+                e[i, j] = _R2 * t[i, j]
+
+
+@nb.njit(cache=True)
+def _box_to_cone_2d(gu, ge, inner, o0, o1, ot):
+    nx, ny = gu.shape
+    for i in range(nx):
+        for j in range(ny):
+            o0[i, j] = _R2 * gu[i, j]
+            o1[i, j] = 0.0
+    for i in range(nx + 1):
+        for j in range(ny + 1):
+            g = ge[i, j]
+            if inner[i, j]:
+                q = _Q * g
+                o1[i, j] += q
+                o1[i - 1, j] += q
+                o1[i, j - 1] += q
+                o1[i - 1, j - 1] += q
+                ot[i, j] = 0.0
+            else:
+                ot[i, j] = _R2 * g
+
+
+_STEPS = (((1, 0, 0), (0, 1, 0)), ((1, 0, 0), (0, 0, 1)), ((0, 1, 0), (0, 0, 1)))
+"""Per edge pair (0, 1), (0, 2), (1, 2): the unit index steps along its two axes."""
+
+
+@nb.njit(cache=True)
+def _shear_to_edges(m, t, inner, e, s1, s2):
+    """e = the mean of the 4 cells' m around each interior edge / sqrt 2, t / sqrt 2 elsewhere
+    (3D). s1, s2: the unit index steps along the pair's two axes; the edge (i, j, k) is
+    surrounded by the cells (i, j, k) - a s1 - b s2, a, b in {0, 1}."""
+    ex, ey, ez = e.shape
+    for i in range(ex):
+        for j in range(ey):
+            for k in range(ez):
+                if inner[i, j, k]:
+                    a = m[i, j, k] + m[i - s1[0], j - s1[1], k - s1[2]]
+                    b = m[i - s2[0], j - s2[1], k - s2[2]] \
+                        + m[i - s1[0] - s2[0], j - s1[1] - s2[1], k - s1[2] - s2[2]]
+                    e[i, j, k] = _Q * (a + b)
+                else:
+                    e[i, j, k] = _R2 * t[i, j, k]
+
+
+@nb.njit(cache=True)
+def _edges_to_shear(g, inner, o, ot, s1, s2):
+    """The adjoint of ``_shear_to_edges``: o += the cells' share, ot = the wall edges' part."""
+    ex, ey, ez = g.shape
+    for i in range(ex):
+        for j in range(ey):
+            for k in range(ez):
+                v = g[i, j, k]
+                if inner[i, j, k]:
+                    q = _Q * v
+                    ot[i, j, k] = 0.0
+                    o[i, j, k] += q
+                    o[i - s1[0], j - s1[1], k - s1[2]] += q
+                    o[i - s2[0], j - s2[1], k - s2[2]] += q
+                    o[i - s1[0] - s2[0], j - s1[1] - s2[1], k - s1[2] - s2[2]] += q
+                else:
+                    ot[i, j, k] = _R2 * v
 
 
 @nb.njit(cache=True)
 def cone_to_box(v, nx, ny, nz, interior):
     """w = T v (see above); returns a new array in the box layout."""
-    dim = 2 if nz == 0 else 3
-    nz1 = max(nz, 1)
-    n = nx * ny * nz1
-    kd, kc = (1, 2) if dim == 2 else (3, 5)
-    n_edges = v.size - kc * n
-    w = np.empty(kd * n + n_edges)
-    if dim == 2:
-        for c in range(n):
-            w[c] = _R2 * v[c]
-    else:
-        for c in range(n):
-            a = _R2 * v[c]
-            b = _R6 * v[n + c]
-            w[c] = a + b
-            w[n + c] = b - a
-            w[2 * n + c] = -2.0 * b
-    off = 0
-    for pair in range(1 if dim == 2 else 3):
-        ex, ey, ez, si, sj = _edge_pair_dims(nx, ny, nz1, pair)
-        comp = (kc - 3 + pair) * n if dim == 3 else n
-        for i in range(ex):
-            for j in range(ey):
-                for k in range(ez):
-                    e = off + (i * ey + j) * ez + k
-                    if interior[e] != 0:
-                        # the cell on the edge's high side along both axes of the pair has
-                        # the edge's index (an interior edge is inside the cell grid)
-                        c = (i * ny + j) * nz1 + k
-                        s = v[comp + c] + v[comp + c - si] + v[comp + c - sj] \
-                            + v[comp + c - si - sj]
-                        w[kd * n + e] = _Q * s
-                    else:
-                        w[kd * n + e] = _R2 * v[kc * n + e]
-        off += ex * ey * ez
+    n = nx * ny * max(nz, 1)
+    w = np.empty(v.size - (1 if nz == 0 else 2) * n)
+    cone_to_box_into(v, w, nx, ny, nz, interior)
     return w
+
+
+@nb.njit(cache=True)
+def cone_to_box_into(v, w, nx, ny, nz, interior):
+    """w = T v into a given array of the box layout's size."""
+    if nz == 0:
+        n = nx * ny
+        _cone_to_box_2d(v[:n].reshape((nx, ny)), v[n:2 * n].reshape((nx, ny)),
+                        v[2 * n:].reshape((nx + 1, ny + 1)),
+                        interior.reshape((nx + 1, ny + 1)), w[:n].reshape((nx, ny)),
+                        w[n:].reshape((nx + 1, ny + 1)))
+        return
+    n = nx * ny * nz
+    for c in range(n):
+        a = _R2 * v[c]
+        b = _R6 * v[n + c]
+        w[c] = a + b
+        w[n + c] = b - a
+        w[2 * n + c] = -2.0 * b
+    shapes = ((nx + 1, ny + 1, nz), (nx + 1, ny, nz + 1), (nx, ny + 1, nz + 1))
+    off = 0
+    for pair in range(3):
+        sh = shapes[pair]
+        size = sh[0] * sh[1] * sh[2]
+        _shear_to_edges(v[(2 + pair) * n:(3 + pair) * n].reshape((nx, ny, nz)),
+                        v[5 * n + off:5 * n + off + size].reshape(sh),
+                        interior[off:off + size].reshape(sh),
+                        w[3 * n + off:3 * n + off + size].reshape(sh),
+                        _STEPS[pair][0], _STEPS[pair][1])
+        off += size
 
 
 @nb.njit(cache=True)
 def box_to_cone(g, nx, ny, nz, interior):
     """T^T g for a vector g in the box layout; returns a new array in the cone layout."""
-    dim = 2 if nz == 0 else 3
-    nz1 = max(nz, 1)
-    n = nx * ny * nz1
-    kd, kc = (1, 2) if dim == 2 else (3, 5)
-    n_edges = g.size - kd * n
-    out = np.zeros(kc * n + n_edges)
-    if dim == 2:
-        for c in range(n):
-            out[c] = _R2 * g[c]
-    else:
-        for c in range(n):
-            out[c] = _R2 * (g[c] - g[n + c])
-            out[n + c] = _R6 * ((g[c] + g[n + c]) - 2.0 * g[2 * n + c])
-    off = 0
-    for pair in range(1 if dim == 2 else 3):
-        ex, ey, ez, si, sj = _edge_pair_dims(nx, ny, nz1, pair)
-        comp = (kc - 3 + pair) * n if dim == 3 else n
-        for i in range(ex):
-            for j in range(ey):
-                for k in range(ez):
-                    e = off + (i * ey + j) * ez + k
-                    ge = g[kd * n + e]
-                    if interior[e] != 0:
-                        c = (i * ny + j) * nz1 + k
-                        q = _Q * ge
-                        out[comp + c] += q
-                        out[comp + c - si] += q
-                        out[comp + c - sj] += q
-                        out[comp + c - si - sj] += q
-                    else:
-                        out[kc * n + e] = _R2 * ge
-        off += ex * ey * ez
+    n = nx * ny * max(nz, 1)
+    out = np.empty(g.size + (1 if nz == 0 else 2) * n)
+    box_to_cone_into(g, out, nx, ny, nz, interior)
     return out
+
+
+@nb.njit(cache=True)
+def box_to_cone_into(g, out, nx, ny, nz, interior):
+    """out = T^T g into a given array of the cone layout's size."""
+    if nz == 0:
+        n = nx * ny
+        _box_to_cone_2d(g[:n].reshape((nx, ny)), g[n:].reshape((nx + 1, ny + 1)),
+                        interior.reshape((nx + 1, ny + 1)), out[:n].reshape((nx, ny)),
+                        out[n:2 * n].reshape((nx, ny)), out[2 * n:].reshape((nx + 1, ny + 1)))
+        return
+    n = nx * ny * nz
+    for c in range(n):
+        out[c] = _R2 * (g[c] - g[n + c])
+        out[n + c] = _R6 * ((g[c] + g[n + c]) - 2.0 * g[2 * n + c])
+    for c in range(2 * n, 5 * n):
+        out[c] = 0.0
+    shapes = ((nx + 1, ny + 1, nz), (nx + 1, ny, nz + 1), (nx, ny + 1, nz + 1))
+    off = 0
+    for pair in range(3):
+        sh = shapes[pair]
+        size = sh[0] * sh[1] * sh[2]
+        _edges_to_shear(g[3 * n + off:3 * n + off + size].reshape(sh),
+                        interior[off:off + size].reshape(sh),
+                        out[(2 + pair) * n:(3 + pair) * n].reshape((nx, ny, nz)),
+                        out[5 * n + off:5 * n + off + size].reshape(sh),
+                        _STEPS[pair][0], _STEPS[pair][1])
+        off += size

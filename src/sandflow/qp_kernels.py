@@ -19,8 +19,9 @@ import numba as nb
 import numpy as np
 
 from .coupling import _coupled_apply
-from .kernels import (box_to_cone, cone_to_box, csr_normal_apply_into, friction_apply_2d,
-                      friction_apply_3d, pressure_apply_flat)
+from .kernels import (box_to_cone_into, cone_to_box_into, csr_normal_apply_into,
+                      friction_apply_2d, friction_apply_2d_into, friction_apply_3d,
+                      friction_apply_3d_into, pressure_apply_flat)
 
 
 @nb.njit(cache=True, inline="always")
@@ -277,17 +278,47 @@ def friction_apply_flat(x, shape, c0, c1, c2):
 
 
 @nb.njit(cache=True)
-def cone_apply_flat(x, shape, c0, c1, c2, interior):
-    """The cone yield set's A2 x = T^T A2_box T x (``kernels.cone_to_box``, ``box_to_cone``;
-    ``friction_apply_flat`` in the middle), a new array."""
+def cone_work(shape, n_box):
+    """Scratch arrays of ``cone_apply_into`` for the grid ``shape`` (nz = 0 in 2D) and a box
+    layout of n_box unknowns: (w, A2_box w, the three face arrays; f2 empty in 2D)."""
     nx, ny, nz = shape
-    w = cone_to_box(x, nx, ny, nz, interior)
-    return box_to_cone(friction_apply_flat(w, shape, c0, c1, c2), nx, ny, nz, interior)
+    if nz == 0:
+        return (np.empty(n_box), np.empty(n_box), np.empty((nx + 1) * ny),
+                np.empty(nx * (ny + 1)), np.empty(0))
+    return (np.empty(n_box), np.empty(n_box), np.empty((nx + 1) * ny * nz),
+            np.empty(nx * (ny + 1) * nz), np.empty(nx * ny * (nz + 1)))
 
 
 @nb.njit(cache=True)
-def _friction_operator(x, out, indptr, indices, data, shape, c0, c1, c2, cone, interior,
-                       coupled, cp, var, full):
+def cone_apply_into(x, out, shape, c0, c1, c2, interior, work):
+    """out = T^T A2_box T x, the cone yield set's A2 (``kernels.cone_to_box_into``,
+    ``box_to_cone_into``, the box stencil between them), with the scratch arrays ``work`` of
+    ``cone_work`` (no allocation: fresh large arrays per product cost page faults, 9 against 1.2
+    ms on 40 x 40 x 48 cells)."""
+    nx, ny, nz = shape
+    w, a, f0, f1, f2 = work
+    cone_to_box_into(x, w, nx, ny, nz, interior)
+    if nz == 0:
+        friction_apply_2d_into(w, a, f0.reshape((nx + 1, ny)), f1.reshape((nx, ny + 1)),
+                               c0.reshape((nx + 1, ny)), c1.reshape((nx, ny + 1)))
+    else:
+        friction_apply_3d_into(w, a, f0.reshape((nx + 1, ny, nz)), f1.reshape((nx, ny + 1, nz)),
+                               f2.reshape((nx, ny, nz + 1)), c0.reshape((nx + 1, ny, nz)),
+                               c1.reshape((nx, ny + 1, nz)), c2.reshape((nx, ny, nz + 1)))
+    box_to_cone_into(a, out, nx, ny, nz, interior)
+
+
+@nb.njit(cache=True)
+def cone_apply_flat(x, shape, c0, c1, c2, interior, n_box):
+    """The cone yield set's A2 x (``cone_apply_into``), a new array."""
+    out = np.empty(x.size)
+    cone_apply_into(x, out, shape, c0, c1, c2, interior, cone_work(shape, n_box))
+    return out
+
+
+@nb.njit(cache=True)
+def _friction_operator(x, out, indptr, indices, data, shape, c0, c1, c2, cone, interior, work,
+                       coupled, cp, var, full, afull):
     """A x for ``apgd_friction``'s operator: A = G^T G for the CSR matrix G (indptr, indices,
     data) when indptr is not empty, computed into ``out`` (which must not be x); else A = A2 by
     the stencil (``friction_apply_flat``), over all unknowns when ``var`` is empty (a new
@@ -295,22 +326,24 @@ def _friction_operator(x, out, indptr, indices, data, shape, c0, c1, c2, cone, i
     against 55 us on 51,776 unknowns), or restricted to the unknowns ``var`` (x and out on
     var, the others 0: full[var] = x, then (A2 full)[var] into ``out``; ``full`` a scratch
     vector of all unknowns, 0 off var); with ``cone`` the stencil is the cone yield set's
-    (``cone_apply_flat`` with the edges' ``interior`` flags); when ``coupled``, plus the bodies'
-    term D^T E D (``coupling._coupled_apply`` with the arrays ``cp`` of a ``CoupledTerm``,
-    indexed like x). Returns the array holding A x."""
+    (``cone_apply_into`` with the edges' ``interior`` flags and its scratch ``work``, into
+    ``out``, or with var into ``afull``, a scratch of all unknowns); when ``coupled``, plus the
+    bodies' term D^T E D (``coupling._coupled_apply`` with the arrays ``cp`` of a
+    ``CoupledTerm``, indexed like x). Returns the array holding A x."""
     if indptr.size > 0:
         csr_normal_apply_into(indptr, indices, data, x, out)
     elif var.size > 0:
         for k in range(var.size):
             full[var[k]] = x[k]
         if cone:
-            a = cone_apply_flat(full, shape, c0, c1, c2, interior)
+            cone_apply_into(full, afull, shape, c0, c1, c2, interior, work)
+            a = afull
         else:
             a = friction_apply_flat(full, shape, c0, c1, c2)
         for k in range(var.size):
             out[k] = a[var[k]]
     elif cone:
-        out = cone_apply_flat(x, shape, c0, c1, c2, interior)
+        cone_apply_into(x, out, shape, c0, c1, c2, interior, work)
     else:
         out = friction_apply_flat(x, shape, c0, c1, c2)
     if coupled:
@@ -332,8 +365,8 @@ def _residual(x, Ax, b, box, lo, m, n_triples, ball_k, work):
 
 
 @nb.njit(cache=True)
-def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, coupled, cp, var,
-                  full, b, m, n_triples, ball_k, x0, inv_L, tol, rtol, max_iter, check_every):
+def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, n_box, coupled, cp,
+                  var, full, b, m, n_triples, ball_k, x0, inv_L, tol, rtol, max_iter, check_every):
     """``qp.apgd`` on min 1/2 x^T A x + b^T x over the traceless-box set of bound m with n_triples
     triples (n_triples = 0: the box |x_i| <= m_i), or with ball_k > 0 over the ball set of
     n_triples balls of ball_k components (``project_balls_into``), A given as in
@@ -351,6 +384,8 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, coup
     Returns (x, iterations, matvecs, residual, the tolerance used)."""
     n = b.size
     x = np.empty(n)
+    work = cone_work(shape, n_box) if cone else cone_work((0, 0, 0), 0)
+    afull = np.empty(full.size if cone else 0)
     if ball_k > 0:
         project_balls_into(x0, m, n_triples, ball_k, x)
     else:
@@ -359,9 +394,9 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, coup
     box = n_triples == 0 and ball_k == 0
     lo = -m
     Ax = _friction_operator(x, np.empty(n), indptr, indices, data, shape, c0, c1, c2, cone,
-                            interior, coupled, cp, var, full)
-    work = np.empty(n)
-    res = _residual(x, Ax, b, box, lo, m, n_triples, ball_k, work)
+                            interior, work, coupled, cp, var, full, afull)
+    scratch = np.empty(n)
+    res = _residual(x, Ax, b, box, lo, m, n_triples, ball_k, scratch)
     tol = max(tol, rtol * res)
     y = x.copy()
     Ay = Ax.copy()
@@ -380,15 +415,15 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, coup
         else:
             traceless_gradient_step(y, Ay, b, inv_L, m, n_triples, xn)
         Axn = _friction_operator(xn, Axn, indptr, indices, data, shape, c0, c1, c2, cone,
-                                 interior, coupled, cp, var, full)
+                                 interior, work, coupled, cp, var, full, afull)
         t = fista_momentum(x, Ax, xn, Axn, y, Ay, t)
         x, xn = xn, x
         Ax, Axn = Axn, Ax
         checked = it % every == 0
         if checked:
-            res = _residual(x, Ax, b, box, lo, m, n_triples, ball_k, work)
+            res = _residual(x, Ax, b, box, lo, m, n_triples, ball_k, scratch)
     if not checked:
-        res = _residual(x, Ax, b, box, lo, m, n_triples, ball_k, work)
+        res = _residual(x, Ax, b, box, lo, m, n_triples, ball_k, scratch)
     return x, it, it + 1, res, tol
 
 
@@ -404,7 +439,7 @@ _NO_GRID = ((0, 0, 0), np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int8),
             np.zeros(0, dtype=np.int8))
 
 
-_NOT_CONE = (False, np.zeros(0, dtype=np.int8))
+_NOT_CONE = (False, np.zeros(0, dtype=np.int8), 0)
 
 
 def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_iter,
@@ -419,15 +454,15 @@ def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_i
 
 
 def apgd_stencil(shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, tol, rtol,
-                 max_iter, check_every, var=None, n_full=0, ball_k=0, interior=None):
+                 max_iter, check_every, var=None, n_full=0, ball_k=0, interior=None, n_box=0):
     """``apgd_friction`` for A = A2 by the stencil (plus the coupling term ``cp`` when
     ``coupled``), over all unknowns, or when ``var`` is given over those of its (sorted)
     indices into the n_full unknowns only (b, m, x0 and ``cp`` indexed like var, the others
-    fixed at 0). With ``interior`` (the edges' flags) the cone yield set's stencil and, with
-    ball_k > 0, its ball set. Returns (x, iterations, matvecs, residual, the tolerance used)."""
+    fixed at 0). With ``interior`` (the edges' flags) the cone yield set's stencil (n_box: the
+    size of the box layout it composes) and, with ball_k > 0, its ball set. Returns (x, iterations, matvecs, residual, the tolerance used)."""
     sub = _ALL if var is None else (np.ascontiguousarray(var, dtype=np.int64), np.zeros(n_full))
-    cone = _NOT_CONE if interior is None else (True, np.ascontiguousarray(interior,
-                                                                           dtype=np.int8))
+    cone = _NOT_CONE if interior is None else (
+        True, np.ascontiguousarray(interior, dtype=np.int8), int(n_box))
     return apgd_friction(*_NO_CSR, shape, c0, c1, c2, *cone, coupled, cp, *sub, b, m, n_triples,
                          int(ball_k), x0, inv_L, tol, rtol, max_iter, check_every)
 
