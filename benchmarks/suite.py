@@ -3,6 +3,7 @@ by phase, with QP iterations, particles, active cells and peak memory, for five 
 
     python benchmarks/suite.py [--cases NAME ...] [--steps N] [--warmup W] [--quick]
                                [--budget SECONDS] [--results FILE] [--list]
+                               [--yield cone box]
 
 Cases (2 particles per cell per axis: 4 per cell in 2D, 8 in 3D; alpha = 0.5):
   collapse_2d_256x128  2D column 0.5 x 1.0 m in a 2.56 x 1.28 m box, h = 10 mm (20k particles)
@@ -23,7 +24,8 @@ line to the results file (default benchmarks/results.jsonl) with the commit, dat
 collapse_3d_128) unless --cases is given.
 
 The machine may be shared: compare alternatives within one run, and read `loadavg_1min` in
-the record.
+the record. --yield cone box runs every case with both friction yield sets, one after the
+other (issue 13: the cone against the box in the same run).
 """
 from __future__ import annotations
 
@@ -64,24 +66,30 @@ CASES = {
 }
 
 
-def scene_data(name: str) -> dict:
-    return {"time": {"end": 100.0}, **json.loads(json.dumps(CASES[name]))}
+def scene_data(name: str, yield_set: str | None = None) -> dict:
+    data = {"time": {"end": 100.0}, **json.loads(json.dumps(CASES[name]))}
+    if yield_set is not None:
+        data["material"]["yield"] = yield_set
+    return data
 
 
-def run_case(name: str, steps: int, warmup: int, budget: float | None) -> dict:
-    """Build and time one case in this process."""
+def run_case(name: str, steps: int, warmup: int, budget: float | None,
+             yield_set: str | None = None) -> dict:
+    """Build and time one case in this process (``yield_set``: the scenes' [material] yield,
+    default the simulator's)."""
     import numpy as np
 
     from sandflow.scene import build, parse_scene
 
-    data = scene_data(name)
+    data = scene_data(name, yield_set)
     compile_s = C.compile_warmup(len(data["domain"]["size"]), bool(data.get("body")))
     rss0 = C.rss_bytes()
     t0 = time.perf_counter()
     model, state = build(parse_scene(data))
     setup = time.perf_counter() - t0
     h = model.grid.cell_size
-    rec = {"case": name, "dim": model.grid.dim, "grid": list(model.grid.shape),
+    rec = {"case": name, "yield": model.material.yield_set,
+           "dim": model.grid.dim, "grid": list(model.grid.shape),
            "cells": int(np.prod(model.grid.shape)), "cell_size": h,
            "particles": state.count, "bodies": len(state.bodies),
            "sand_cells_start": C.occupied_cells(state.x, h), "setup_seconds": setup,
@@ -100,7 +108,8 @@ def report(rec: dict) -> str:
         return f"{rec['case']}: FAILED: {rec['error']}"
     g = "x".join(str(n) for n in rec["grid"])
     warm = ", ".join(f"{w:.2f}" for w in rec["warmup_step_seconds"])
-    lines = [f"{rec['case']}: grid {g} (h = {rec['cell_size'] * 1000:g} mm), "
+    lines = [f"{rec['case']} (yield {rec.get('yield', 'box')}): grid {g} "
+             f"(h = {rec['cell_size'] * 1000:g} mm), "
              f"{rec['particles']} particles, {rec['bodies']} bodies",
              f"  warm-up (not timed): compile/cache load on a tiny scene "
              f"{rec['compile_warmup_seconds']:.2f} s, setup {rec['setup_seconds']:.2f} s, "
@@ -139,13 +148,17 @@ def main(argv=None):
                     "benchmarks/results.jsonl)")
     ap.add_argument("--no-save", action="store_true", help="do not append to the results file")
     ap.add_argument("--list", action="store_true", help="list the cases and exit")
+    ap.add_argument("--yield", dest="yield_sets", nargs="+", choices=("cone", "box"),
+                    help="run each case with these [material] yield sets, one after the other "
+                    "(default: the simulator's default)")
     ap.add_argument("--worker", metavar="NAME", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     steps = args.steps if args.steps is not None else (2 if args.quick else 5)
     warmup = max(1, args.warmup if args.warmup is not None else 1)
 
     if args.worker:
-        rec = run_case(args.worker, steps, warmup, args.budget)
+        rec = run_case(args.worker, steps, warmup, args.budget,
+                       args.yield_sets[0] if args.yield_sets else None)
         print("RESULT " + json.dumps(rec), flush=True)
         return 0
     if args.list:
@@ -159,9 +172,12 @@ def main(argv=None):
     print(f"{steps} timed steps after {warmup} warm-up step(s) per case; budget "
           f"{args.budget:g} s per case\n", flush=True)
     failed = 0
-    for name in cases:
+    runs = [(name, y) for name in cases for y in (args.yield_sets or [None])]
+    for name, yield_set in runs:
         cmd = [sys.executable, __file__, "--worker", name, "--steps", str(steps),
                "--warmup", str(warmup), "--budget", str(args.budget)]
+        if yield_set is not None:
+            cmd += ["--yield", yield_set]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
         lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]

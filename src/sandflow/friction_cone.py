@@ -219,13 +219,13 @@ class ConeFrictionProblem(FrictionProblem):
 
     def face_rows(self, axis: int, idx: np.ndarray):
         """Rows of D2_cone for the faces ``idx`` (flat indices into the faces normal to
-        ``axis``): (cols, coefs) padded with zero coefficients to the longest row."""
+        ``axis``): (cols, coefs) padded with zero coefficients to the longest row of the
+        matrix (the same width for every axis)."""
         grid = self.mask.grid
         idx = np.asarray(idx, dtype=np.int64)
         start = sum(int(np.prod(grid.face_shape(a))) for a in range(axis))
         g = self.matrix_csr[start + idx]
-        counts = np.diff(g.indptr)
-        width = max(int(counts.max(initial=0)), 1)
+        width = self._row_width
         cols = np.zeros((idx.size, width), dtype=np.int64)
         coefs = np.zeros((idx.size, width))
         for r in range(idx.size):
@@ -239,6 +239,11 @@ class ConeFrictionProblem(FrictionProblem):
     @cached_property
     def matrix_csr(self) -> sp.csr_matrix:
         return self.matrix.tocsr()
+
+    @cached_property
+    def _row_width(self) -> int:
+        """The longest row of D2_cone (one width for every axis' rows)."""
+        return max(int(np.diff(self.matrix_csr.indptr).max(initial=0)), 1)
 
     def apply_A(self, vec):
         """A2 vec = T^T A2_box T vec (compiled; same as ``apply_A_reference`` to rounding)."""
