@@ -161,7 +161,18 @@ class SolverSettings:
     density_correction: apply the method text's eq. 5.14 where phi > 1 + density_tol.
     density_tol: over-fill that triggers density correction [-].
     density_tol_solve: KKT tolerance of the density-correction QP [-].
-    max_correction: largest density-correction displacement of a particle per step [cells].
+    max_correction: largest density-correction displacement of a particle per pass [cells].
+    density_passes: cap on density-correction passes per step (each re-splats; they stop once
+        the largest over-fill is at most density_tol). 1 with a large pressure_overfill is
+        the single pass of sandflow before issue 13.
+    density_relaxation: the passes after the first move the particles by this multiple of
+        the QP's displacement, in (0, 2]: what the first pass leaves is over-fill at the scale of
+        a cell, of which the particle transfer (face -> particle interpolation, then the splat)
+        realises only about half; 2 removes 0.5-0.75 of it per pass, 1 0.25-0.5
+        (docs/method.md, Density correction).
+    pressure_overfill: largest over-fill the pressure QP sees: b1 = 1 - min(phi, 1 +
+        pressure_overfill), so over-fill the correction left is not expanded away within the
+        step as a velocity [-].
     active_region: work only on the box of cells around the particles (see ``region``).
     region_margin: cells added around the particles' bounding box for the active region.
     """
@@ -179,5 +190,8 @@ class SolverSettings:
     density_tol: float = 1e-3
     density_tol_solve: float = 1e-4
     max_correction: float = 0.25
+    density_passes: int = 1
+    density_relaxation: float = 2.0
+    pressure_overfill: float = 100.0
     active_region: bool = True
     region_margin: int = 3

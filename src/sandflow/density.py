@@ -32,8 +32,9 @@ class DensityCorrection:
         self.mask = mask
         self.problem = PressureProblem(mask, walls=False)
 
-    def face_displacement(self, phi, y0, tol, max_iter, phi_solid=None):
-        """Solve for y; return (QPResult, face displacements [cells]).
+    def face_displacement(self, phi, y0, tol, max_iter, phi_solid=None, rtol=0.0):
+        """Solve for y (to the KKT residual tol, or rtol times the residual at y0: see ``qp``);
+        return (QPResult, face displacements [cells]).
 
         With bodies (their cell fraction ``phi_solid``) the constraint counts their volume,
         ``occupied`` - div q <= 1, as the pressure QP does: the correction finds no room in the
@@ -43,7 +44,7 @@ class DensityCorrection:
         room = phi if phi_solid is None else occupied(phi, phi_solid)
         res, q = self.problem.solve(room, [np.zeros(self.mask.grid.face_shape(a))
                                            for a in range(self.mask.grid.dim)],
-                                    y0, tol, max_iter)
+                                    y0, tol, max_iter, rtol=rtol)
         disp = []
         for a in range(self.mask.grid.dim):
             padded = pad_axis(phi, a)
@@ -51,6 +52,22 @@ class DensityCorrection:
             donor = np.where(q[a] > 0, left, right)
             disp.append(np.where(donor > 1e-6, q[a] / np.maximum(donor, 1e-6), 0.0))
         return res, disp
+
+    def moving(self, pos, face_disp) -> np.ndarray:
+        """Indices of the particles whose interpolated displacement may be non-zero: those in
+        the cells next to a face that moves, and their neighbours (the face interpolation
+        reaches one cell across), a superset. The passes after the first touch only these."""
+        grid = self.mask.grid
+        touched = np.zeros(grid.shape, dtype=bool)
+        for a, d in enumerate(face_disp):
+            moves = d != 0.0
+            touched |= take(moves, a, None, -1) | take(moves, a, 1, None)
+        near = touched.copy()
+        for a in range(grid.dim):          # dilate by one cell along each axis in turn: 3^d
+            pad = pad_axis(near, a)
+            near = near | take(pad, a, None, -2) | take(pad, a, 2, None)
+        cell = np.clip((pos / grid.cell_size).astype(np.int64), 0, np.array(grid.shape) - 1)
+        return np.flatnonzero(near[tuple(cell.T)])
 
     def particle_displacement(self, pos, face_disp, max_cells):
         """Interpolated displacement [m], its length clamped to max_cells cells."""

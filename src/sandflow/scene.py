@@ -205,7 +205,8 @@ def _array(data, name):
 def _parse_solver(sol: dict) -> SolverSettings:
     allowed = {f.name: f for f in fields(SolverSettings)}
     _check_keys("solver", sol, allowed)
-    limits = {"flip_ratio": (0, 1), "cfl": (0, 2), "max_dt": (0, 1), "max_correction": (0, 1)}
+    limits = {"flip_ratio": (0, 1), "cfl": (0, 2), "max_dt": (0, 1), "max_correction": (0, 1),
+              "density_relaxation": (0, 2)}
     kwargs = {}
     for key, value in sol.items():
         default = allowed[key].default
@@ -218,7 +219,8 @@ def _parse_solver(sol: dict) -> SolverSettings:
         else:
             lo, hi = limits.get(key, (0, None))
             kwargs[key] = float(_number("solver", key, value, low=lo, high=hi,
-                                        low_open=key not in ("flip_ratio", "staggered_inner_reduction")))
+                                        low_open=key not in ("flip_ratio", "staggered_inner_reduction",
+                                                               "pressure_overfill")))
     return SolverSettings(**kwargs)
 
 

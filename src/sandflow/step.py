@@ -53,6 +53,15 @@ CONTACT_SLOP = 0.05
 in contact with it (``bodies.resolve_wall_contact``)."""
 
 
+DENSITY_PASS_RTOL = 0.1
+"""Each density-correction pass after the first solves its QP to density_tol_solve or to this
+fraction of its residual at the start (``qp.mprgp``'s rtol), whichever is looser: a pass's particle transfer
+realises only part of the grid's correction, and the next pass corrects the rest. Measured
+(2D a = 2 collapse at L0/h = 10, PIC; a = 8 at L0/h = 10, FLIP 0.95; 4 passes): correction QP
+iterations per step 105 -> 30 and 190 -> 32, over-fill left per step 0.0050 -> 0.0057 and
+0.023 -> 0.027 (mean of the step maxima over 0-3 tau), runout 1.51 -> 1.52 and 7.75 -> 7.64."""
+
+
 @dataclass
 class Model:
     """Everything about a simulation that does not change during it."""
@@ -208,6 +217,8 @@ class StepStats:
     density_residual: float = 0.0
     max_phi: float = 0.0
     max_phi_predicted: float = 0.0
+    density_passes: int = 0         # correction passes taken (0: no cell over 1 + density_tol)
+    max_overfill: float = 0.0       # max(phi - 1, 0) over fluid cells after the correction
     region_cells: int = 0
     times: dict = field(default_factory=lambda: {"transfer": 0.0, "density": 0.0,
                                                  "friction": 0.0, "pressure": 0.0})
@@ -215,24 +226,87 @@ class StepStats:
 
 def correct_density(model: Model, region: Region, state: State, fields: GridFields,
                     stats: StepStats, coupling: Coupling | None = None) -> GridFields:
+    """Density correction (method text eq. 5.14) by up to ``density_passes`` passes, each one
+    solving the correction QP on the current splat, moving the particles by its displacement
+    (times density_relaxation after the first pass; clamped to max_correction cells) and
+    re-splatting, until the largest
+    over-fill of the fluid cells is at most density_tol (docs/method.md, Density correction).
+    The first pass starts from the previous step's first-pass potential and leaves its own as
+    the next step's start. Records max_phi (before), density_passes and max_overfill (after) in
+    ``stats``."""
     s = model.settings
-    fluid_phi = fields.phi[region.mask.fluid_cell]
-    stats.max_phi = float(fluid_phi.max()) if fluid_phi.size else 0.0
-    if not s.density_correction or stats.max_phi <= 1.0 + s.density_tol:
-        return fields
-    full = (np.zeros(model.grid.shape) if state.density_potential is None
-            else state.density_potential)
-    y0 = region.crop([full], [()])[0].ravel()
-    res, face_disp = region.density.face_displacement(
-        fields.phi, y0, s.density_tol_solve, s.max_qp_iterations,
-        None if coupling is None else coupling.phi_solid)
-    state.density_potential = region.paste([res.x.reshape(region.grid.shape)], [()],
-                                           [model.grid.shape])[0]
-    stats.density_iterations, stats.density_residual = res.iterations, res.residual
-    state.x += region.density.particle_displacement(state.x - region.origin, face_disp,
-                                                    s.max_correction)
-    push_out(model.grid, model.colliders, state.x, state.v)
-    return particles_to_grid(model, state, region)
+    grid, fluid = region.grid, region.mask.fluid_cell
+
+    def overfill(phi: np.ndarray) -> float:
+        # occupied(phi, phi_s) exceeds 1 exactly where phi does, by as much: the sand's phi alone
+        # gives the over-fill the pressure QP sees
+        v = phi[fluid]
+        return float(v.max()) - 1.0 if v.size else -1.0
+    over = overfill(fields.phi)
+    stats.max_phi = over + 1.0 if fields.phi[fluid].size else 0.0
+    passes = 0
+    if s.density_correction and over > s.density_tol:
+        full = (np.zeros(model.grid.shape) if state.density_potential is None
+                else state.density_potential)
+        y0 = region.crop([full], [()])[0].ravel()
+        phi_solid = None if coupling is None else coupling.phi_solid
+        unit = model.material.density * grid.cell_volume
+        phi = fields.phi
+        while passes < s.density_passes and over > s.density_tol:
+            res, face_disp = region.density.face_displacement(
+                phi, y0, s.density_tol_solve, s.max_qp_iterations, phi_solid,
+                DENSITY_PASS_RTOL if passes else 0.0)
+            if passes == 0:
+                state.density_potential = region.paste([res.x.reshape(grid.shape)],
+                                                       [()], [model.grid.shape])[0]
+            stats.density_iterations += res.iterations
+            stats.density_residual = max(stats.density_residual, res.residual)
+            # the first pass moves the particles by the QP's own displacement, which the
+            # transfer realises in full where the over-fill is broad; the later ones only see
+            # what the transfer missed, over-fill at the scale of a cell, of which it realises
+            # about half: they move by density_relaxation times theirs
+            w = 1.0 if passes == 0 else s.density_relaxation
+            if w != 1.0:
+                face_disp = [w * d for d in face_disp]
+            # only the particles the displacement reaches move; phi changes by their splat at
+            # the new place less their splat at the old (the same sums as a re-splat, to
+            # rounding); the passes need phi only, the fields are splatted once after them
+            sel = region.density.moving(state.x - region.origin, face_disp)
+            last = passes + 1 == s.density_passes
+            if 2 * sel.size > state.count:      # most of them: move all, re-splat phi
+                state.x += region.density.particle_displacement(
+                    state.x - region.origin, face_disp, s.max_correction)
+                push_out(model.grid, model.colliders, state.x, state.v)
+                if last:
+                    fields = particles_to_grid(model, state, region)
+                    phi = fields.phi
+                else:
+                    phi = transfer.scatter(grid, state.x - region.origin, state.m) / unit
+                    phi[region.mask.solid] = 0.0
+                    fields = None
+            else:
+                fields = None
+                x_old = state.x[sel]
+                x_new = x_old + region.density.particle_displacement(
+                    x_old - region.origin, face_disp, s.max_correction)
+                v_sel = state.v[sel]
+                push_out(model.grid, model.colliders, x_new, v_sel)
+                state.x[sel], state.v[sel] = x_new, v_sel
+                m = state.m[sel]
+                phi = phi + (transfer.scatter(grid, x_new - region.origin, m)
+                             - transfer.scatter(grid, x_old - region.origin, m)) / unit
+                phi[region.mask.solid] = 0.0
+            over = overfill(phi)
+            passes += 1
+            # a later pass starts from 0: its over-fill is what the transfer missed, smaller
+            # than the first pass's, and measured cheaper from 0 than from the last potential
+            y0 = np.zeros_like(res.x)
+        if fields is None:
+            fields = particles_to_grid(model, state, region)
+            over = overfill(fields.phi)
+    stats.density_passes = passes
+    stats.max_overfill = max(over, 0.0)
+    return fields
 
 
 def _crop_packed(model_problem, region_problem, region: Region, vec, layouts):
@@ -273,6 +347,10 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
         # touch, with the exact lambda_max(D^T K D) for the solvers' step bounds
         p_term = coupling.term(pressure, "p")
         f_term = coupling.term(friction, "s") if model.material.alpha > 0 else None
+    # over-fill the density correction left (at most density_tol once it converged) is not turned
+    # into an expansion within the step (method text: eq. 5.14 avoids that spurious corrective
+    # pressure; eq. 5.9 forbids bounce): the QP sees at most 1 + pressure_overfill
+    phi_total = np.minimum(phi_total, 1.0 + s.pressure_overfill)
     to_hat = dt * dt / model.scale
     p_layout, s_layout = pressure_layouts(grid.dim), stress_layouts(grid)
     p = (np.zeros(pressure.packing.size) if state.pressure is None else

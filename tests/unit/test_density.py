@@ -53,3 +53,99 @@ def test_density_correction_counts_the_body_volume():
     assert after_blind[covered].max() > 1.1
     assert after_seen[covered].max() < 1.05
     assert after_seen.max() < 1.05 and phi.max() > 1.25      # the over-fill is removed
+
+
+def _packed_blob(solver=None, gravity=(0.0, -9.81), factor=1.15, jitter=0.25):
+    """2D, 24 x 16 cells of 2 cm: a block of sand 12 x 6 cells on the floor, its 4 x 4 cells in
+    the middle of the bottom packed 15% over (particle masses x 1.15: phi up to 1.21 with the
+    seeding's jitter), as advection leaves a column's impact zone; the rest of the block at
+    phi about 1 (up to 1.05 from the jitter) with room only at its edges."""
+    from sandflow.scene import build, parse_scene
+    data = {"domain": {"size": [0.48, 0.32], "cell_size": 0.02, "gravity": list(gravity)},
+            "material": {"alpha": 0.5}, "time": {"end": 1.0}, "particles": {"jitter": jitter},
+            "sand": [{"shape": "box", "min": [0.12, 0.0], "max": [0.36, 0.12]}],
+            "solver": solver or {}}
+    model, state = build(parse_scene(data))
+    blob = (np.abs(state.x[:, 0] - 0.24) < 0.04) & (state.x[:, 1] < 0.08)
+    state.m[blob] *= factor
+    return model, state
+
+
+def _correct(model, state):
+    from sandflow.step import StepStats, correct_density, particles_to_grid
+    region = model.region(state)
+    fields = particles_to_grid(model, state, region)
+    stats = StepStats()
+    out = correct_density(model, region, state, fields, stats)
+    return stats, out, region
+
+
+def test_passes_converge_to_density_tol_where_one_pass_does_not():
+    """The single pass of before (density_passes = 1) leaves a quarter of the over-fill (the
+    particle transfer smears its displacement: measured 0.053 of 0.21); the passes, relaxed
+    after the first, end at phi <= 1 + density_tol before their cap (measured: 6 passes), and
+    StepStats reports the over-fill left and the passes taken. 4 passes (the default) get within
+    a few times the tolerance (measured 0.0029)."""
+    from sandflow.step import particles_to_grid
+    model, state = _packed_blob({"density_passes": 1})
+    stats1, _, _ = _correct(model, state)
+    assert stats1.max_phi > 1.2 and stats1.density_passes == 1
+    assert stats1.max_overfill > 0.04
+
+    model, state = _packed_blob({"density_passes": 10})
+    tol = model.settings.density_tol
+    stats, fields, region = _correct(model, state)
+    assert stats.max_phi > 1.2
+    assert 2 <= stats.density_passes < 10
+    assert stats.max_overfill <= tol
+    # the stat is the over-fill of the particles' splat after the last pass
+    phi = particles_to_grid(model, state, region).phi[region.mask.fluid_cell]
+    assert np.isclose(stats.max_overfill, max(phi.max() - 1.0, 0.0))
+    assert np.allclose(fields.phi[region.mask.fluid_cell], phi)
+    # ... and nothing was torn open: the bulk of the block stays packed (0.979; relaxing the
+    # first pass too tore it to 0.87)
+    assert fields.phi[7:17, 1:4].min() > 0.95
+
+    model, state = _packed_blob({"density_passes": 4})
+    stats4, _, _ = _correct(model, state)
+    assert stats4.density_passes == 4
+    assert stats4.max_overfill < 0.1 * stats1.max_overfill
+
+
+def test_relaxed_passes_converge_faster_than_plain_ones():
+    """Relaxation 2 after the first pass: 0.0029 left after 4 passes; 1: 0.0145."""
+    left = {}
+    for w in (1.0, 2.0):
+        model, state = _packed_blob({"density_passes": 4, "density_relaxation": w})
+        left[w] = _correct(model, state)[0].max_overfill
+    assert left[2.0] < 0.5 * left[1.0], left
+
+
+def test_correction_passes_stop_at_the_tolerance_and_at_the_cap():
+    model, state = _packed_blob({"density_passes": 2})
+    stats, _, _ = _correct(model, state)
+    assert stats.density_passes == 2 and stats.max_overfill > model.settings.density_tol
+    model, state = _packed_blob({"density_passes": 4}, factor=1.0, jitter=0.0)   # phi <= 1
+    stats, _, _ = _correct(model, state)
+    assert stats.max_phi <= 1.0 + 1e-12
+    assert stats.density_passes == 0 and stats.density_iterations == 0
+    assert stats.max_overfill < 1e-12
+
+
+def test_pressure_does_not_turn_leftover_overfill_into_a_rebound():
+    """Without gravity, at rest, and with the correction off, the pressure QP expanded the
+    over-full blob within one step (b1 = 1 - phi as before, pressure_overfill large); capped at
+    1 + pressure_overfill it leaves the sand at rest but for that much over-fill (h/dt each)."""
+    from sandflow.step import step
+    speeds = {}
+    for cap in (100.0, 1e-3):
+        model, state = _packed_blob({"density_correction": False, "pressure_overfill": cap,
+                                     "density_passes": 4},
+                                    gravity=(0.0, 0.0))
+        stats = step(model, state, 0.01)
+        speeds[cap] = float(np.abs(state.v).max())
+        assert stats.density_passes == 0 and stats.max_overfill > 0.2
+        assert stats.max_phi_predicted <= 1.0 + min(cap, 1.0) + 1e-4
+    h_dt = 0.02 / 0.01
+    assert speeds[100.0] > 10 * 1e-3 * h_dt, speeds           # measured 0.08 m/s
+    assert speeds[1e-3] <= 4 * 1e-3 * h_dt, speeds
