@@ -172,7 +172,7 @@ class SolverSettings:
         (docs/method.md, Density correction).
     pressure_overfill: largest over-fill the pressure QP sees: b1 = 1 - min(phi, 1 +
         pressure_overfill), so over-fill the correction left is not expanded away within the
-        step as a velocity [-].
+        step as a velocity [-]. Default: density_tol's default.
     active_region: work only on the box of cells around the particles (see ``region``).
     region_margin: cells added around the particles' bounding box for the active region.
     """
@@ -190,8 +190,8 @@ class SolverSettings:
     density_tol: float = 1e-3
     density_tol_solve: float = 1e-4
     max_correction: float = 0.25
-    density_passes: int = 1
+    density_passes: int = 4
     density_relaxation: float = 2.0
-    pressure_overfill: float = 100.0
+    pressure_overfill: float = 1e-3
     active_region: bool = True
     region_margin: int = 3

@@ -196,7 +196,10 @@ def test_moving_blade_pushes_sand_ahead_and_none_passes_through():
         assert np.linalg.norm(state.v, axis=1).max() < 2.5 * v
     front = c[0] + 0.015
     ahead = (state.x[:, 0] > front) & (state.x[:, 0] < front + 0.05)
-    assert state.x[ahead, 1].max() > bed + 3 * H          # a heap in front of the blade
+    # a heap in front of the blade: its top grain 2.7 cells above the bed (3.4 with the
+    # single-pass density correction of before issue 13, whose left-over over-fill the pressure
+    # expanded every step: that heap was looser, bulk phi 0.984 against 0.988, and shorter)
+    assert state.x[ahead, 1].max() > bed + 2.5 * H
     swept = x0[:, 0] < front                               # sand that was where the blade is
     assert swept.sum() > 100 and np.all(state.x[swept, 0] > front - 1e-3 * H)
     assert state.v[ahead, 0].mean() > 0.5 * v              # and it is being pushed

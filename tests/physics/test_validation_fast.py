@@ -44,9 +44,11 @@ def _release(alpha, end=1.5):
     return model, state
 
 
-@pytest.mark.parametrize("alpha, band", [(0.5, (23.0, 30.0)), (0.3, (14.0, 19.5))])
+@pytest.mark.parametrize("alpha, band", [(0.5, (23.0, 31.5)), (0.3, (14.0, 19.5))])
 def test_pile_angle_of_released_block(alpha, band):
-    """Measured (PIC, h = 0.01, seeds 0-3): alpha = 0.5 -> 25.0-27.1 deg, alpha = 0.3 -> 16.6 deg.
+    """Measured (PIC, h = 0.01, seeds 0-3): alpha = 0.5 -> 30.3-30.6 deg, alpha = 0.3 ->
+    18.4-18.5 deg (29.3-29.9 and 17.0-17.3 with the single-pass density correction of before
+    issue 13, whose left-over over-fill the pressure expanded every step).
     Theory for the implemented box would be 45 / 23.2 deg: see docs/validation/README.md."""
     angle = _flank_angle(*_release(alpha))
     assert band[0] <= angle <= band[1], angle
