@@ -137,10 +137,11 @@ class FrameStats:
     def __init__(self):
         self.steps = 0
         self.dt = []
-        self.sums = {"pressure_iterations": 0, "friction_iterations": 0, "density_iterations": 0}
+        self.sums = {"pressure_iterations": 0, "friction_iterations": 0, "density_iterations": 0,
+                     "density_passes": 0}
         self.maxes = {"staggered_iterations": 0, "pressure_residual": 0.0,
                       "friction_residual": 0.0, "density_residual": 0.0, "max_phi": 0.0,
-                      "max_phi_predicted": 0.0}
+                      "max_phi_predicted": 0.0, "max_overfill": 0.0, "density_passes": 0}
         self.phase = {"transfer": 0.0, "density": 0.0, "friction": 0.0, "pressure": 0.0}
 
     def add(self, st: StepStats) -> None:
@@ -165,6 +166,8 @@ class FrameStats:
             "density_residual_max": self.maxes["density_residual"],
             "max_phi": self.maxes["max_phi"],
             "max_phi_predicted": self.maxes["max_phi_predicted"],
+            "max_overfill": self.maxes["max_overfill"],
+            "density_passes_max": self.maxes["density_passes"],
             "phase_times": self.phase,
             "wall_time": wall,
             "wall_total": wall_total,
@@ -281,6 +284,8 @@ def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume:
             raise ResumeError(f"--resume: checkpoint frame {frame0} is past the last frame "
                               f"{n_frames}")
         totals = ck.meta["totals"]
+        totals.setdefault("density_passes", 0)        # checkpoints written before they were kept
+        totals.setdefault("max_overfill", 0.0)
         totals["resumed_at_frames"] = totals.get("resumed_at_frames", []) + [frame0]
         log_lines = _read_log(out, frame0)
         _drop_frames_after(out, frame0)
@@ -290,7 +295,8 @@ def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume:
         model, state = build(scene)
         frame0 = 0
         totals = {"steps": 0, "pressure_iterations": 0, "friction_iterations": 0,
-                  "density_iterations": 0, "wall_time": 0.0,
+                  "density_iterations": 0, "density_passes": 0, "max_overfill": 0.0,
+                  "wall_time": 0.0,
                   "phase_times": {"transfer": 0.0, "density": 0.0, "friction": 0.0,
                                   "pressure": 0.0},
                   "resumed_at_frames": []}
@@ -365,8 +371,10 @@ def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume:
                 advance(model, state, times[k], on_step)
             finally:
                 totals["steps"] = state.steps
-                for key in ("pressure_iterations", "friction_iterations", "density_iterations"):
+                for key in ("pressure_iterations", "friction_iterations", "density_iterations",
+                            "density_passes"):
                     totals[key] += fstats.sums[key]
+                totals["max_overfill"] = max(totals["max_overfill"], fstats.maxes["max_overfill"])
                 for key, val in fstats.phase.items():
                     totals["phase_times"][key] = totals["phase_times"].get(key, 0.0) + val
             last_frame = k

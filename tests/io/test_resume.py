@@ -68,7 +68,8 @@ def test_sigkill_then_resume_is_bitwise_equal(reference, tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "ok" and summary["resumed_at_frames"] == [killed_at]
     ref_summary = json.loads((ref / "summary.json").read_text())
-    for key in ("steps", "pressure_iterations", "friction_iterations", "density_iterations"):
+    for key in ("steps", "pressure_iterations", "friction_iterations", "density_iterations",
+                "density_passes", "max_overfill"):
         assert summary[key] == ref_summary[key], key
     log = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
     assert [r["frame"] for r in log] == list(range(END * FPS + 1))

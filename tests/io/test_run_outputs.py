@@ -15,7 +15,8 @@ from tinyrun import cli, cli_env, tiny_scene
 LOG_KEYS = {"frame", "t", "steps", "frame_steps", "dt_min", "dt_max", "pressure_iterations",
             "friction_iterations", "density_iterations", "staggered_iterations_max",
             "pressure_residual_max", "friction_residual_max", "density_residual_max", "max_phi",
-            "max_phi_predicted", "phase_times", "wall_time", "wall_total"}
+            "max_phi_predicted", "max_overfill", "density_passes", "density_passes_max",
+            "phase_times", "wall_time", "wall_total"}
 
 
 def test_log_has_one_line_per_frame(tmp_path):
@@ -35,6 +36,12 @@ def test_log_has_one_line_per_frame(tmp_path):
         assert rec["pressure_iterations"] > 0 and rec["max_phi"] > 0.5
         assert set(rec["phase_times"]) >= {"transfer", "density", "friction", "pressure"}
     assert sum(r["pressure_iterations"] for r in log) == summary["pressure_iterations"]
+    assert sum(r["density_passes"] for r in log) == summary["density_passes"]
+    assert max(r["max_overfill"] for r in log) == summary["max_overfill"]
+    for rec in log[1:]:
+        assert rec["density_passes"] <= rec["frame_steps"] * scene.settings.density_passes
+        assert rec["density_passes_max"] <= scene.settings.density_passes
+        assert 0.0 <= rec["max_overfill"] <= rec["max_phi"] - 1.0 + 1e-12 or rec["max_overfill"] == 0.0
 
 
 def test_overrides_applied_and_recorded(tmp_path, capsys):
