@@ -55,11 +55,13 @@ in contact with it (``bodies.resolve_wall_contact``)."""
 
 DENSITY_PASS_RTOL = 0.1
 """Each density-correction pass after the first solves its QP to density_tol_solve or to this
-fraction of its residual at the start (``qp.mprgp``'s rtol), whichever is looser: a pass's particle transfer
-realises only part of the grid's correction, and the next pass corrects the rest. Measured
-(2D a = 2 collapse at L0/h = 10, PIC; a = 8 at L0/h = 10, FLIP 0.95; 4 passes): correction QP
-iterations per step 105 -> 30 and 190 -> 32, over-fill left per step 0.0050 -> 0.0057 and
-0.023 -> 0.027 (mean of the step maxima over 0-3 tau), runout 1.51 -> 1.52 and 7.75 -> 7.64."""
+fraction of its residual at its start (``qp.mprgp``'s rtol), whichever is looser: a pass's
+particle transfer realises only part of the grid's correction, and the next pass corrects the
+rest. Measured with it on every pass, the first included (2D a = 2 collapse at L0/h = 10, PIC;
+a = 8 at L0/h = 10, FLIP 0.95; 4 passes): correction QP iterations per step 105 -> 30 and
+190 -> 32, over-fill left per step 0.0050 -> 0.0057 and 0.023 -> 0.027 (mean of the step maxima
+over 0-3 tau), runout 1.51 -> 1.52 and 7.75 -> 7.64. The first pass is solved to
+density_tol_solve (it seeds the next step's start): 54 and 79 iterations per step then."""
 
 
 @dataclass
