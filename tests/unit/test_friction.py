@@ -166,10 +166,11 @@ def test_friction_step_bound_holds_on_traceless_stresses():
 
 
 @functools.lru_cache(maxsize=None)
-def _captured_coupled_qps(d):
+def _captured_coupled_qps(d, yield_set="box"):
     """The friction QPs (arguments of ``FrictionProblem.solve``) of two steps of a small scene
     with a dense sphere half sunk in a sand bed, alpha = 0.5: the coupled solves of the
-    staggered passes, inexact (rtol > 0) and final (the first has no load yet: p = 0)."""
+    staggered passes, inexact (rtol > 0) and final (the first has no load yet: p = 0), with the
+    box or the cone (``friction_cone``) yield set."""
     from sandflow.bodies import RigidBody
     from sandflow.friction import FrictionProblem
     from sandflow.scene import build, parse_scene
@@ -179,7 +180,8 @@ def _captured_coupled_qps(d):
     bed = 0.05
     hi = list(size[:-1]) + [bed]
     model, state = build(parse_scene({
-        "domain": {"size": list(size), "cell_size": h}, "material": {"alpha": 0.5},
+        "domain": {"size": list(size), "cell_size": h},
+        "material": {"alpha": 0.5, "yield": yield_set},
         "time": {"end": 1.0}, "sand": [{"shape": "box", "min": [0.0] * d, "max": hi}]}))
     centre = np.array([s / 2 for s in size[:-1]] + [bed])
     mass = model.material.density * 3.0 * (np.pi * r * r if d == 2 else 4 / 3 * np.pi * r**3)
@@ -216,15 +218,16 @@ def _assert_same_solve(got, q_got, ref, q_ref, rel, res_rtol):
         assert np.allclose(a, b, rtol=0, atol=rel * np.abs(b).max())
 
 
+@pytest.mark.parametrize("yield_set", ["box", "cone"])
 @pytest.mark.parametrize("d", [2, 3])
-def test_compiled_coupled_friction_solve_matches_apgd(d, monkeypatch):
+def test_compiled_coupled_friction_solve_matches_apgd(d, yield_set, monkeypatch):
     """With a coupling term, ``FrictionProblem.solve`` (compiled: ``solve_coupled``, the whole
     FISTA loop in ``qp_kernels.apgd_friction``) takes the iterates of the Python ``qp.apgd`` on
     A2 + D^T E D (``compiled=False``): same iterations, matvecs, residual and solution, on the
     QPs a step of a scene with a body in sand poses (inexact and final passes)."""
     import sandflow.friction as friction
     # the first pass has p = 0 (no load, nothing to solve): left out
-    calls = [c for c in _captured_coupled_qps(d) if c[3].any()]
+    calls = [c for c in _captured_coupled_qps(d, yield_set) if c[3].any()]
     assert len(calls) >= 4
     assert any(c[-1] > 0 for c in calls) and any(c[-1] == 0 for c in calls)
     python_runs = []
@@ -235,7 +238,9 @@ def test_compiled_coupled_friction_solve_matches_apgd(d, monkeypatch):
         return apgd(*a, **kw)
     monkeypatch.setattr(friction, "apgd", counted)
     for fp, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, term, rtol in calls:
-        assert term.norm > 0 and term.inert.any() and not term.inert.all()
+        # (the cone's cells are inert only with all 2 / 5 components: none in 3D here)
+        assert term.norm > 0 and not term.inert.all()
+        assert term.inert.any() or (yield_set == "cone" and d == 3)
         args = (q_p, alpha, p_cell, p_wall, x0, tol, max_iter, term, rtol)
         before = len(python_runs)
         got, q_got = fp.solve(*args, support=False)        # ``solve_coupled``
@@ -245,8 +250,10 @@ def test_compiled_coupled_friction_solve_matches_apgd(d, monkeypatch):
         _assert_same_solve(got, q_got, ref, q_ref, 1e-12, 1e-12)
 
 
+@pytest.mark.parametrize("yield_set", ["box", "cone"])
 @pytest.mark.parametrize("d", [2, 3])
-def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, monkeypatch):
+def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, yield_set,
+                                                                         monkeypatch):
     """With a coupling term too, the friction QP over its support (the stencil on vectors 0 off
     it plus the coupling term remapped to support positions, ``CoupledTerm.restricted``, in
     ``qp_kernels.apgd_stencil``) is the compiled solve over all unknowns (``solve_coupled``): the
@@ -256,7 +263,7 @@ def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, mon
     body in sand."""
     import sandflow.friction as friction
     from sandflow.coupling import _coupled_apply
-    calls = [c for c in _captured_coupled_qps(d) if c[3].any()]    # (the scene as it runs)
+    calls = [c for c in _captured_coupled_qps(d, yield_set) if c[3].any()]    # (as it runs)
     assert len(calls) >= 4
     monkeypatch.setattr(friction, "SUPPORT_FRACTION_MAX", {2: 1.0, 3: 1.0})   # always on it
     runs = []
@@ -298,15 +305,16 @@ def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, mon
         _assert_same_solve(part, q_part, full, q_full, 1e-10, 1e-8)
 
 
+@pytest.mark.parametrize("yield_set", ["box", "cone"])
 @pytest.mark.parametrize("d", [2, 3])
-def test_coupled_step_bound_on_the_loaded_unknowns_holds_and_is_tighter(d):
+def test_coupled_step_bound_on_the_loaded_unknowns_holds_and_is_tighter(d, yield_set):
     """The coupled friction QP's step is 1 / (lipschitz + ``CoupledTerm.norm_on(m > 0)``): on
     the vectors that are 0 where the bound m is 0 and, in 3D, whose diagonal triples are
     traceless (where every iterate is) the coupled matrix's largest eigenvalue (power
     iteration, 300 steps) stays below lipschitz + norm_on; norm_on is
     at most ``norm`` (all unknowns: equal), and on these QPs (a sphere 3x as dense as the sand,
     half sunk) smaller."""
-    calls = [c for c in _captured_coupled_qps(d) if c[3].any()]
+    calls = [c for c in _captured_coupled_qps(d, yield_set) if c[3].any()]
     rng = np.random.default_rng(5)
     for fp, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, term, rtol in calls:
         m = fp.bounds(alpha, p_cell, p_wall)
@@ -315,7 +323,7 @@ def test_coupled_step_bound_on_the_loaded_unknowns_holds_and_is_tighter(d):
         bound = fp.lipschitz + term.norm_on(loaded)
         assert term.norm_on(np.ones(m.size, bool)) == pytest.approx(term.norm, rel=1e-12)
         assert term.norm_on(loaded) < term.norm
-        n_triples = fp.packing.sizes[0] // 3 if d == 3 else 0
+        n_triples = fp.packing.sizes[0] // 3 if d == 3 and yield_set == "box" else 0
 
         def subspace(x):      # 0 where m = 0; in 3D each diagonal triple traceless
             x = x * loaded

@@ -44,7 +44,10 @@ BAD = [
     (BASE.replace("end = 0.05", "end = 0.05\nfsp = 30"), "did you mean 'fps'"),
     (BASE + "[material]\nalpha = -0.5\n", "[material] alpha"),
     (BASE + "[material]\nalpha = 0.5\nfriction_angle = 30\n", "friction_angle"),
-    (BASE + "[material]\nfriction_angle = 35\n", "[material] friction_angle = 35"),
+    (BASE + "[material]\nyield = \"box\"\nfriction_angle = 35\n", "[material] friction_angle = 35"),
+    (BASE + "[material]\nfriction_angle = 85\n", "[material] friction_angle = 85"),
+    (BASE + "[material]\nyield = \"disc\"\n", "[material] yield"),
+    (BASE + "[material]\nwall_friction = -1\n", "[material] wall_friction"),
     (BASE.replace("max = [0.1, 0.1]", "max = [0.6, 0.1]"), "[[sand]] #1 max"),
     (BASE.replace('shape = "box"', 'shape = "cone"'), "[[sand]] #1 shape"),
     (BASE.replace("max = [0.1, 0.1]", "max = [0.1, 0.1, 0.1]"), "[[sand]] #1 max"),
@@ -156,18 +159,36 @@ def test_bad_command_line_exit_2_one_line(capsys, argv, key):
     assert key in err and len(err.strip().splitlines()) == 1
 
 
+def test_friction_angle_maps_to_the_cone_by_tan():
+    """With the cone (the default) friction_angle = theta is the internal friction angle:
+    mu = sqrt(3/2) alpha = tan(theta), for either dimension and any flip_ratio."""
+    import math
+    import tomllib
+    for base in (BASE, BASE3D):
+        for extra in ("", "[solver]\nflip_ratio = 0.0\n"):
+            sc = parse_scene(tomllib.loads(base + "[material]\nfriction_angle = 35\n" + extra))
+            assert sc.material.yield_set == "cone"
+            assert sc.material.mu == pytest.approx(math.tan(math.radians(35.0)), rel=1e-12)
+    sc = parse_scene(tomllib.loads(BASE + "[material]\nwall_friction = 0.2\n"))
+    assert sc.material.wall_mu == 0.2
+    sc = parse_scene(tomllib.loads(BASE + "[material]\nalpha = 0.4\n"))
+    assert sc.material.wall_mu == pytest.approx(math.sqrt(1.5) * 0.4)
+
+
 def test_friction_angle_maps_to_alpha():
-    """friction_angle goes through the measured calibration (Material.alpha_for_pile_angle);
-    angles the model cannot reach are rejected with a one-line message naming the key."""
+    """With the box, friction_angle goes through the measured calibration
+    (Material.alpha_for_pile_angle); angles the model cannot reach are rejected with a one-line
+    message naming the key."""
     import tomllib
     from sandflow.config import Material
-    sc = parse_scene(tomllib.loads(BASE + "[material]\nfriction_angle = 20\n"))
+    box = "[material]\nyield = \"box\"\n"
+    sc = parse_scene(tomllib.loads(BASE + box + "friction_angle = 20\n"))
     assert sc.material.alpha == Material.alpha_for_pile_angle(20)
     assert 0.3 < sc.material.alpha < 0.5
     with pytest.raises(SceneError, match="friction_angle = 35"):
-        parse_scene(tomllib.loads(BASE + "[material]\nfriction_angle = 35\n"))
+        parse_scene(tomllib.loads(BASE + box + "friction_angle = 35\n"))
     # the calibration row follows the scene's own flip_ratio (a PIC pile needs less friction)
-    pic = parse_scene(tomllib.loads(BASE + "[material]\nfriction_angle = 20\n"
+    pic = parse_scene(tomllib.loads(BASE + box + "friction_angle = 20\n"
                                     "[solver]\nflip_ratio = 0.0\n"))
     assert pic.material.alpha == Material.alpha_for_pile_angle(20, 0.0)
     assert pic.material.alpha < sc.material.alpha
@@ -361,7 +382,8 @@ def test_dim_is_honoured():
 @pytest.mark.parametrize("flip", [0.0, None])
 def test_3d_scene_uses_the_3d_table(flip):
     solver = "" if flip is None else f"[solver]\nflip_ratio = {flip}\n"
-    sc = parse_scene(tomllib.loads(BASE3D + "[material]\nfriction_angle = 15\n" + solver))
+    sc = parse_scene(tomllib.loads(BASE3D + "[material]\nyield = \"box\"\nfriction_angle = 15\n"
+                                   + solver))
     want = Material.alpha_for_pile_angle(15, SolverSettings.flip_ratio if flip is None else flip,
                                          dim=3)
     assert sc.material.alpha == want
@@ -371,7 +393,8 @@ def test_unreachable_3d_angle_names_the_key_and_the_3d_limit():
     for flip in sorted(PILE_ANGLE_TABLE_3D):
         top = PILE_ANGLE_TABLE_3D[flip][-1][1]
         with pytest.raises(SceneError) as err:
-            parse_scene(tomllib.loads(BASE3D + f"[material]\nfriction_angle = {top + 0.5}\n"
+            parse_scene(tomllib.loads(BASE3D + "[material]\nyield = \"box\"\n"
+                                      f"friction_angle = {top + 0.5}\n"
                                       f"[solver]\nflip_ratio = {flip}\n"))
         msg = str(err.value)
         assert "[material] friction_angle" in msg and "3D" in msg and f"{top:.1f} deg" in msg
