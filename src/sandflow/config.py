@@ -26,7 +26,7 @@ class Material:
 
     density: float = 1600.0
     alpha: float = 0.5
-    yield_set: str = "box"
+    yield_set: str = "cone"
     wall_friction: float | None = None
 
     YIELD_SETS = ("cone", "box")

@@ -499,7 +499,7 @@ def step(model: Model, state: State, dt: float) -> StepStats:
     # the move (the pressure's wall unknowns do not stop them: see docs/method.md, Rigid bodies);
     # again after the grains' push-out, whose impulse on a body may point into a wall
     boxes = [c.snapped(model.grid) for c in model.colliders]
-    mu = model.material.alpha      # Coulomb friction of the contact (``resolve_wall_contact``)
+    mu = model.material.wall_mu    # Coulomb friction of the contact (``resolve_wall_contact``)
     for body in state.bodies:
         resolve_wall_contact(body, model.grid.size, boxes, CONTACT_SLOP * h, friction=mu)
     push_particles_out(bodies, state.x, state.v, 1e-3 * h, before, x_before, state.m)

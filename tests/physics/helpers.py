@@ -6,11 +6,17 @@ from sandflow.simulation import advance
 from sandflow.step import particles_to_grid
 
 
-def make(size, h, sand, alpha=0.5, solver=None, particles=None, gravity=None, end=1.0):
+def make(size, h, sand, alpha=0.5, solver=None, particles=None, gravity=None, end=1.0,
+         yield_set=None, wall_friction=None):
     dom = {"size": list(size), "cell_size": h}
     if gravity is not None:
         dom["gravity"] = list(gravity)
-    data = {"domain": dom, "material": {"alpha": alpha}, "time": {"end": end},
+    material = {"alpha": alpha}
+    if yield_set is not None:
+        material["yield"] = yield_set
+    if wall_friction is not None:
+        material["wall_friction"] = wall_friction
+    data = {"domain": dom, "material": material, "time": {"end": end},
             "sand": sand, "solver": solver or {}, "particles": particles or {}}
     return build(parse_scene(data))
 

@@ -196,10 +196,11 @@ def test_moving_blade_pushes_sand_ahead_and_none_passes_through():
         assert np.linalg.norm(state.v, axis=1).max() < 2.5 * v
     front = c[0] + 0.015
     ahead = (state.x[:, 0] > front) & (state.x[:, 0] < front + 0.05)
-    # a heap in front of the blade: its top grain 2.7 cells above the bed (3.4 with the
-    # single-pass density correction of before issue 13, whose left-over over-fill the pressure
-    # expanded every step: that heap was looser, bulk phi 0.984 against 0.988, and shorter)
-    assert state.x[ahead, 1].max() > bed + 2.5 * H
+    # a heap in front of the blade: its top grain 2.46 cells above the bed with the cone (the
+    # default), 2.7 with the box (3.4 with the single-pass density correction of before issue
+    # 13, whose left-over over-fill the pressure expanded every step: that heap was looser,
+    # bulk phi 0.984 against 0.988, and shorter); a flat bed would give under 1
+    assert state.x[ahead, 1].max() > bed + 2.0 * H
     swept = x0[:, 0] < front                               # sand that was where the blade is
     assert swept.sum() > 100 and np.all(state.x[swept, 0] > front - 1e-3 * H)
     assert state.v[ahead, 0].mean() > 0.5 * v              # and it is being pushed
@@ -350,8 +351,9 @@ def test_a_disc_dropped_on_a_disc_stays_on_it():
     assert np.all(np.abs(np.array([b.v for b in state.bodies])) < 0.5)    # no explosion
 
 
-@pytest.mark.parametrize("dim, bed", [(2, 0), (3, 0), (2, 2), (3, 2)])
-def test_a_dense_body_dropped_on_the_floor_stays_on_it(dim, bed):
+@pytest.mark.parametrize("dim, bed, yield_set", [(2, 0, None), (3, 0, None), (2, 2, None),
+                                                 (3, 2, "box"), (3, 2, "cone")])
+def test_a_dense_body_dropped_on_the_floor_stays_on_it(dim, bed, yield_set):
     """A disc (2D, 8 cells across, h = 1 cm) or sphere (3D, 3 cells across, h = 2 cm) 8x as
     dense as the sand, dropped at 1 m/s on the bare floor (bed = 0; a little sand rests in a
     corner, away from it) or into a 2-cell layer of sand: over 0.4-0.5 s (in the layer 0.9-1.0
@@ -363,14 +365,20 @@ def test_a_dense_body_dropped_on_the_floor_stays_on_it(dim, bed):
     alike: it rolls without slipping; its speed is not asserted there). Before the wall contact
     (9108726) the disc ended 0.37 cell and the sphere
     0.42 cell below the floor on the bare floor, where the wall pressures do not stop them
-    (docs/method.md, Rigid bodies)."""
+    (docs/method.md, Rigid bodies).
+
+    The 3D sphere in the layer with the cone (the default): the cone holds the film under it
+    better than the box (it is strong in extension), so at 0.9 s the sphere still rests on 0.15
+    cell of sand it is squeezing out, sinking by 0.006-0.009 cell per 0.1 s (to 0.11 cell at
+    1.5 s); asserted: above the floor, and sinking by under 0.05 cell in the 0.1 s. With the
+    box it is on the floor by 0.75 s, as above."""
     h, D = (0.01, 8) if dim == 2 else (0.02, 3)
     L = 0.3 if dim == 2 else 0.24
     r = D * h / 2
     top = bed * h if bed else 2 * h
     sand = [{"shape": "box", "min": [0.0] * dim,
              "max": ([L] * (dim - 1) if bed else [2 * h] * (dim - 1)) + [top]}]
-    model, state = make((L,) * dim, h, sand, alpha=0.5)
+    model, state = make((L,) * dim, h, sand, alpha=0.5, yield_set=yield_set)
     volume = np.pi * r * r if dim == 2 else 4 / 3 * np.pi * r**3
     centre = np.full(dim, L / 2)
     centre[-1] = r + (bed * h + 0.01 if bed else 0.02)
@@ -387,7 +395,10 @@ def test_a_dense_body_dropped_on_the_floor_stays_on_it(dim, bed):
         ((body.x[-1] - r) / h, np.linalg.norm(body.v), body.v[-1])))
     record = np.array(record)
     assert record[:, 0].min() > -0.1, record[:, 0].min()
-    if bed:         # it rolls to and fro a little in the sand it displaced: no sinking
+    if bed and dim == 3 and model.material.yield_set == "cone":     # still on a thin film
+        assert record[:, 0].min() > 0.0, record[:, 0].min()
+        assert x0[-1] - body.x[-1] < 0.05 * h, body.x - x0
+    elif bed:       # it rolls to and fro a little in the sand it displaced: no sinking
         assert record[:, 2].min() > -1e-3, record[:, 2]
         assert abs(body.x[-1] - x0[-1]) < 1e-4, body.x - x0
     else:
@@ -405,7 +416,8 @@ def test_a_tilted_box_dropped_on_a_static_collider_lands_flat_on_it():
     the impact; an 8x dense one 0.30 cell at the impact, 0.004 cell at 0.4 s)."""
     from sandflow.bodies import wall_contacts
     from sandflow.scene import build, parse_scene
-    data = {"domain": {"size": [0.3, 0.3], "cell_size": H}, "material": {"alpha": 0.5},
+    data = {"domain": {"size": [0.3, 0.3], "cell_size": H},
+            "material": {"alpha": 0.5, "wall_friction": 0.5},
             "time": {"end": 1.0}, "sand": [{"shape": "box", "min": [0, 0], "max": [0.02, 0.02]}],
             "collider": [{"shape": "box", "min": [0.1, 0.0], "max": [0.3, 0.05]}]}
     model, state = build(parse_scene(data))
@@ -427,7 +439,8 @@ def test_a_tilted_box_dropped_on_a_static_collider_lands_flat_on_it():
 
 
 def _slide(dim, layer, ratio, t_settle, t_end, v0=0.5, wait=0.05, seed=None):
-    """A box body (6 x 4 cells, 6 x 6 x 4 in 3D, h = 1 cm / 2 cm) resting on the floor, bare
+    """A box body (6 x 4 cells, 6 x 6 x 4 in 3D, h = 1 cm / 2 cm) resting on the floor
+    (wall_friction 0.5), bare
     (a little sand in a corner) or in a layer of sand ``layer`` [m] deep, given the horizontal
     speed v0 at t_settle: the distance it slides by t_end [m], and its final speed (``seed``:
     the particles' jitter seed, default the scene's)."""
@@ -436,7 +449,7 @@ def _slide(dim, layer, ratio, t_settle, t_end, v0=0.5, wait=0.05, seed=None):
     half = np.array([3 * h] * (dim - 1) + [2 * h])
     sand = [{"shape": "box", "min": [0.0] * dim,
              "max": ([L] * (dim - 1) + [layer]) if layer else [2 * h] * dim}]
-    model, state = make((L,) * dim, h, sand, alpha=0.5,
+    model, state = make((L,) * dim, h, sand, alpha=0.5, wall_friction=0.5,
                         particles=None if seed is None else {"seed": seed})
     centre = np.full(dim, 0.1 if dim == 2 else 0.12)
     centre[-1] = layer + half[-1] + (0.002 if layer else 0.0)
@@ -455,7 +468,7 @@ def _slide(dim, layer, ratio, t_settle, t_end, v0=0.5, wait=0.05, seed=None):
 @pytest.mark.parametrize("dim", [2, 3])
 def test_a_box_sliding_on_the_bare_floor_stops_after_the_coulomb_distance(dim):
     """A box body 4x as dense as the sand, sliding at 0.5 m/s on the bare floor, stops within
-    10% of v^2 / (2 mu g) = 25.5 mm with mu = alpha = 0.5 and stays (the last 0.05 s: under
+    10% of v^2 / (2 mu g) = 25.5 mm with mu = wall_friction = 0.5 and stays (the last 0.05 s: under
     0.1 mm): measured 24.2 mm in 2D, 23.3 mm in 3D, the same before the contact's friction
     (the wall pressure under the box holds it, and the QP's wall friction, alpha times that
     pressure, stops it)."""
@@ -468,7 +481,7 @@ def test_a_box_sliding_on_the_bare_floor_stops_after_the_coulomb_distance(dim):
 def test_a_dense_box_sliding_on_the_floor_in_a_thin_layer_stops_after_the_coulomb_distance():
     """2D: a box body 32x as dense as the sand, resting in a 1-cell layer of sand (on 1.4 mm of
     it), given 0.5 m/s along the floor: pressed onto the floor, it stops, on the mean of three
-    jitter seeds, within 10% of v^2 / (2 mu g) = 25.5 mm (mu = alpha = 0.5). Here the wall
+    jitter seeds, within 10% of v^2 / (2 mu g) = 25.5 mm (mu = wall_friction = 0.5). Here the wall
     contact carries the box's load (the QP's wall pressures do not: docs/method.md, Rigid
     bodies), so its Coulomb friction stops it by t = 0.5 s. Over the next 0.1 s it moves by
     less than 0.05 cell (the sand it ploughed up may push it back a little).
@@ -490,13 +503,14 @@ def test_a_dense_box_sliding_on_the_floor_in_a_thin_layer_stops_after_the_coulom
 
 def test_a_dense_box_sliding_on_a_static_collider_stops_after_the_coulomb_distance():
     """2D: a box body (6 x 3 cells) 32x as dense as the sand, lying on a static collider, given
-    0.3 m/s: it stops within 10% of v^2 / (2 alpha g) = 9.2 mm (measured 8.8 mm). The wall
+    0.3 m/s: it stops within 10% of v^2 / (2 mu g) = 9.2 mm (mu = wall_friction = 0.5) (measured 8.8 mm). The wall
     pressure carries its load, and the QP's wall friction stops it, once the friction unknowns
     on the wall edges under it are not fixed as inert (``CoupledTerm._inert``): their curvature
     is the heavy body's alone (the sand's share W^2 ~ 0), and fixed to 0 they let it slide
     44 mm in 0.2 s, still at 0.17 m/s (a 4x dense one stopped in 8.3 mm)."""
     from sandflow.scene import build, parse_scene
-    data = {"domain": {"size": [0.3, 0.3], "cell_size": H}, "material": {"alpha": 0.5},
+    data = {"domain": {"size": [0.3, 0.3], "cell_size": H},
+            "material": {"alpha": 0.5, "wall_friction": 0.5},
             "time": {"end": 1.0}, "sand": [{"shape": "box", "min": [0, 0], "max": [0.02, 0.02]}],
             "collider": [{"shape": "box", "min": [0.1, 0.0], "max": [0.3, 0.05]}]}
     model, state = build(parse_scene(data))

@@ -71,3 +71,43 @@ def test_3d_layer_holds_below_atan_mu_and_flows_above_along_the_diagonal():
     assert np.abs(held[:-2]).max() < 0.5, held
     flowing = tilted_layer(0.5, base + 2.5, dim=3, azimuth_deg=45.0, end=0.8)
     assert flowing[:-2].mean() > 2.0, flowing
+
+
+def round_pile_slopes(alpha, yield_set="cone", h=0.02, radius=0.16, height=0.16, floor=0.8,
+                      end=3.0):
+    """A round column (radius 8, height 8 cells, PIC) released on a 0.8 m floor; the flank slope
+    [deg] along 8 azimuths (0, 22.5, ..., 157.5 deg: the grid axes, the diagonals and between),
+    each the mean of the two flanks (``validation.repose.flank_fit`` on the column heights
+    sampled along the line through the centre)."""
+    from scipy.ndimage import map_coordinates
+
+    from .test_validation_fast import _flank_angle_profile
+    c = floor / 2
+    data = {"domain": {"size": [floor, floor, height + 0.08], "cell_size": h},
+            "material": {"alpha": alpha, "yield": yield_set}, "time": {"end": end},
+            "sand": [{"shape": "box", "min": [c - radius, c - radius, 0.0],
+                      "max": [c + radius, c + radius, height]}],
+            "solver": {"flip_ratio": 0.0}}
+    model, state = build(parse_scene(data))
+    keep = np.hypot(state.x[:, 0] - c, state.x[:, 1] - c) <= radius
+    state.x, state.v, state.m = (np.ascontiguousarray(a[keep]) for a in (state.x, state.v, state.m))
+    advance(model, state, end)
+    heights = column_heights(model, state)
+    r = np.arange(-floor / 2 + h / 4, floor / 2, h / 2)
+    slopes = {}
+    for k in range(8):
+        phi = math.pi * k / 8
+        px = (c + r * math.cos(phi)) / h - 0.5
+        py = (c + r * math.sin(phi)) / h - 0.5
+        slopes[22.5 * k] = _flank_angle_profile(r, map_coordinates(heights, [px, py], order=1))
+    return slopes
+
+
+def test_3d_round_pile_is_round_and_stands_in_the_cone_band():
+    """alpha = 0.5 (mu = 0.61): the slopes along the 8 azimuths agree within 2 deg and their
+    mean lies between atan(mu) and asin(mu) (31.5-37.8 deg). Measured: 35.2-36.9 deg, mean
+    36.4, axes 35.4 against diagonals 36.8 (the box: 29.0-30.1, mean 29.7, below the band)."""
+    slopes = np.array(list(round_pile_slopes(0.5).values()))
+    assert slopes.max() - slopes.min() <= 2.0, slopes
+    mu = math.sqrt(1.5) * 0.5
+    assert math.degrees(math.atan(mu)) <= slopes.mean() <= math.degrees(math.asin(mu)), slopes

@@ -21,6 +21,11 @@ def _flank_angle(model, state, lo=0.2, hi=0.8):
     between lo and hi of the crest height, contiguous from the crest (as validation.repose)."""
     heights = column_heights(model, state)
     x = (np.arange(len(heights)) + 0.5) * model.grid.cell_size
+    return _flank_angle_profile(x, heights, lo, hi)
+
+
+def _flank_angle_profile(x, heights, lo=0.2, hi=0.8):
+    """``_flank_angle`` of a height profile ``heights`` [m] at positions ``x`` [m]."""
     smooth = np.convolve(heights, np.ones(3) / 3, mode="same")
     crest = int(np.argmax(smooth))
     top = smooth[crest]
@@ -36,22 +41,39 @@ def _flank_angle(model, state, lo=0.2, hi=0.8):
     return float(np.mean(angles)) if angles else 0.0
 
 
-def _release(alpha, end=1.5):
+def _release(alpha, end=1.5, yield_set=None):
     """validation/scenes/repose_2d.toml with PIC: a 0.4 m x 0.15 m block released mid-floor."""
     model, state = make((1.6, 0.3), H, [{"shape": "box", "min": [0.6, 0.0], "max": [1.0, 0.15]}],
-                        alpha=alpha, solver={"flip_ratio": 0.0})
+                        alpha=alpha, solver={"flip_ratio": 0.0}, yield_set=yield_set)
     run_to(model, state, end)
     return model, state
 
 
 @pytest.mark.parametrize("alpha, band", [(0.5, (23.0, 31.5)), (0.3, (14.0, 19.5))])
-def test_pile_angle_of_released_block(alpha, band):
-    """Measured (PIC, h = 0.01, seeds 0-3): alpha = 0.5 -> 30.3-30.6 deg, alpha = 0.3 ->
-    18.4-18.5 deg (29.3-29.9 and 17.0-17.3 with the single-pass density correction of before
-    issue 13, whose left-over over-fill the pressure expanded every step).
+def test_box_pile_angle_of_released_block(alpha, band):
+    """The box yield set. Measured (PIC, h = 0.01, seeds 0-3): alpha = 0.5 -> 30.3-30.6 deg,
+    alpha = 0.3 -> 18.4-18.5 deg (29.3-29.9 and 17.0-17.3 with the single-pass density
+    correction of before issue 13, whose left-over over-fill the pressure expanded every step).
     Theory for the implemented box would be 45 / 23.2 deg: see docs/validation/README.md."""
-    angle = _flank_angle(*_release(alpha))
+    angle = _flank_angle(*_release(alpha, yield_set="box"))
     assert band[0] <= angle <= band[1], angle
+
+
+def test_cone_released_piles_steepen_with_alpha_and_stand_in_the_cone_band():
+    """The cone (default): released piles steepen with alpha over 0.3-1.0, no saturation (the
+    box levels off at 29-31 deg), and at alpha = 0.3 / 0.5 stand between atan(mu) - 1 deg and
+    asin(mu), mu = sqrt(3/2) alpha. Measured (seed 0, 1.5 s): 21.3 / 33.8 / 34.0 / 50.5 deg
+    (bands 20.2-21.6 / 31.5-37.8 / 40.6-59.0 / 50.8-90): alpha = 0.7 barely rises over 0.5 and
+    stops 6.6 deg short of atan(mu) (a released 15-cell block; docs/method.md, Known
+    limitations), alpha = 1.0 stands 16 deg above 0.5."""
+    alphas = (0.3, 0.5, 0.7, 1.0)
+    angles = [_flank_angle(*_release(a)) for a in alphas]
+    assert all(b > a for a, b in zip(angles, angles[1:])), angles
+    assert angles[-1] > angles[1] + 10.0, angles
+    for a, angle in zip(alphas[:2], angles):
+        mu = math.sqrt(1.5) * a
+        assert math.degrees(math.atan(mu)) - 1.0 <= angle <= math.degrees(math.asin(mu)), \
+            (a, angle)
 
 
 def test_friction_angle_pic_gives_the_requested_pile():
@@ -60,15 +82,31 @@ def test_friction_angle_pic_gives_the_requested_pile():
     19.6-21.2 deg over seeds 0-2 in the report (the mapping promises +-2.5 deg on the mean of
     three seeds)."""
     alpha = Material.alpha_for_pile_angle(20.0, flip_ratio=0.0)
-    angle = _flank_angle(*_release(alpha, end=2.0))
+    angle = _flank_angle(*_release(alpha, end=2.0, yield_set="box"))
     assert 17.5 <= angle <= 22.5, (alpha, angle)
 
 
+@pytest.mark.parametrize("angle", [20.0, 30.0])
+def test_friction_angle_scene_key_with_the_cone(angle):
+    """What a user writes: [material] friction_angle = theta with the default solver (FLIP
+    0.95, the cone): mu = tan(theta); the released pile 3 s later stands between theta - 1
+    and asin(tan theta) (21.3 / 35.3 deg). Measured: 21.0 / 30.9 deg (PIC: 21.2 / 33.0)."""
+    data = {"domain": {"size": [1.6, 0.3], "cell_size": H}, "material": {"friction_angle": angle},
+            "time": {"end": 3.0},
+            "sand": [{"shape": "box", "min": [0.6, 0.0], "max": [1.0, 0.15]}]}
+    model, state = build(parse_scene(data))
+    assert model.material.mu == pytest.approx(math.tan(math.radians(angle)))
+    run_to(model, state, 3.0)
+    got = _flank_angle(model, state)
+    assert angle - 1.0 <= got <= math.degrees(math.asin(math.tan(math.radians(angle)))), got
+
+
 def test_friction_angle_scene_key_with_default_solver():
-    """What a user writes: [material] friction_angle = 10 with the default solver (FLIP 0.95),
+    """The box: [material] friction_angle = 10 with the default solver (FLIP 0.95),
     the pile measured 3 s after the release as in the calibration: 9.5-10.8 deg over seeds 0-2
     (alpha 0.262, table of 1ddff23)."""
-    data = {"domain": {"size": [1.6, 0.3], "cell_size": H}, "material": {"friction_angle": 10},
+    data = {"domain": {"size": [1.6, 0.3], "cell_size": H},
+            "material": {"friction_angle": 10, "yield": "box"},
             "time": {"end": 3.0},
             "sand": [{"shape": "box", "min": [0.6, 0.0], "max": [1.0, 0.15]}]}
     model, state = build(parse_scene(data))
@@ -85,11 +123,11 @@ def test_frictionless_block_leaves_no_slope():
 
 
 def test_collapse_runout_and_height_a2():
-    """validation/scenes/lube2005_collapse_2d.toml, a = 2, L0 = 0.1 m, h = 0.01 m, PIC.
-    Measured over jitter seeds 0-3: runout (L - L0)/L0 = 2.05-2.76, H_inf/L0 = 0.98-1.16
-    (Lube et al. 2005: 2.4 and 1.3); seed 0 gave 1.64 after the friction solver's step length
-    changed (the collapse is sensitive to the solver path: docs/validation reports a 53% spread
-    over seeds), so the runout band is the seed spread widened to [1.4, 3.3]: frictionless sand
+    """validation/scenes/lube2005_collapse_2d.toml, a = 2, L0 = 0.1 m, h = 0.01 m, PIC, the
+    cone (default, alpha 0.5: mu = 0.61). Measured over jitter seeds 0-3: runout (L - L0)/L0
+    1.24, H_inf/L0 = 1.43-1.47; the box at the same alpha: 1.54, 1.35-1.37 (Lube et al.
+    2005: 2.4 and 1.3; at L0/h = 10 the runout is short of it for both yield sets, the known
+    h-trend: docs/validation). The band [1.0, 3.3] catches a broken solve: frictionless sand
     runs to the far wall (runout 7) and a stuck column stays near 0. Runout is the front of the
     contiguous deposit (thinner than 0.1 cell beyond it)."""
     L0 = 0.1
@@ -103,8 +141,8 @@ def test_collapse_runout_and_height_a2():
     i = int(np.nonzero(heights < eps)[0][0])
     front = x[i - 1] + (heights[i - 1] - eps) / (heights[i - 1] - heights[i]) * H
     runout = (front - L0) / L0
-    assert 1.4 <= runout <= 3.3, runout
-    assert 0.85 <= heights.max() / L0 <= 1.4, heights.max() / L0   # seed 0 now: 1.33
+    assert 1.0 <= runout <= 3.3, runout
+    assert 0.85 <= heights.max() / L0 <= 1.6, heights.max() / L0
     assert state.m.sum() == total
     assert np.abs(state.v).max() < 0.5      # it has come (nearly) to rest
 
