@@ -135,11 +135,33 @@ alpha = 0.449; elsewhere the two commits agree within 1 deg. So FLIP requests ab
 in 3D are the least certain part of the table."""
 
 
+FLIP_BLENDS = ("step", "time")
+"""The values of ``SolverSettings.flip_blend``."""
+
+FLIP_TIME = 1.0 / 240.0
+"""Default reference time t_ref of the per-unit-time FLIP blend [s] (``SolverSettings.flip_time``):
+about the step of today's flowing scenes (h = 1-2 cm at cfl 0.5: median steps 2.5-6 ms in
+scenes/*_2d.toml and collapse_3d), so flows behave about as with the per-step blend, while sand at
+rest (steps of max_dt = 1/60 s) keeps 0.95^4 = 0.81 of FLIP per step instead of 0.95. The
+default blend stays "step": docs/method.md, "Grid to particles", has the measurements."""
+
+
 @dataclass(frozen=True)
 class SolverSettings:
     """Numerical settings.
 
-    flip_ratio: FLIP fraction of the PIC/FLIP blend, 0 = PIC, 1 = pure FLIP [-].
+    flip_ratio: FLIP fraction of the PIC/FLIP blend, 0 = PIC, 1 = pure FLIP [-]. Its meaning
+        depends on ``flip_blend``: the FLIP fraction kept per step ("step"), or per
+        ``flip_time`` seconds ("time"); see ``flip_fraction``.
+    flip_blend: "step" (default): every step keeps the fraction flip_ratio of FLIP, so the PIC
+        damping per second grows as dt shrinks (with h at a fixed cfl); "time": the FLIP fraction
+        per step is flip_ratio ** (dt / flip_time), so the damping is a rate, (1 - r)/dt ->
+        -ln(flip_ratio) / flip_time per second as dt -> 0, the same for every dt and h.
+    flip_time: the reference time t_ref of the "time" blend: a step of dt = flip_time keeps
+        flip_ratio of FLIP, as the "step" blend does at every dt [s].
+    flip_loose_phi: PIC where the sand is loose: a particle whose interpolated cell volume
+        fraction phi is below flip_loose_phi - 0.2 takes the PIC velocity, above flip_loose_phi
+        the blend's FLIP fraction, linear between; 0 turns it off [-].
     cfl: largest distance a particle may travel in one step [cells].
     max_dt: upper bound on the time step [s].
     pressure_tol: natural KKT residual of the pressure QP, infinity norm, in volume fraction [-].
@@ -167,6 +189,9 @@ class SolverSettings:
     """
 
     flip_ratio: float = 0.95
+    flip_blend: str = "step"
+    flip_time: float = FLIP_TIME
+    flip_loose_phi: float = 0.0
     cfl: float = 0.5
     max_dt: float = 1.0 / 60.0
     pressure_tol: float = 1e-5
@@ -181,3 +206,14 @@ class SolverSettings:
     max_correction: float = 0.25
     active_region: bool = True
     region_margin: int = 3
+
+    def flip_fraction(self, dt: float) -> float:
+        """FLIP fraction r of the step's blend v = r v_flip + (1 - r) v_pic.
+
+        "step": r = flip_ratio whatever dt. "time": r = flip_ratio ** (dt / flip_time), so that
+        n steps of dt / n keep the same FLIP share of the velocity history as one step of dt:
+        r(dt/2)^2 = r(dt). Pure PIC (0) and pure FLIP (1) are the same in both modes."""
+        r = float(self.flip_ratio)
+        if self.flip_blend == "step" or r <= 0.0 or r >= 1.0:
+            return r
+        return r ** (float(dt) / self.flip_time)

@@ -16,7 +16,7 @@ import numpy as np
 
 from .bodies import RigidBody
 from .colliders import BoxCollider, MovingCollider
-from .config import Material, SolverSettings
+from .config import FLIP_BLENDS, Material, SolverSettings
 from .grid import Grid
 from .particles import particle_mass, seed_box, seed_sphere
 from .state import State
@@ -202,10 +202,15 @@ def _array(data, name):
     return items
 
 
+CHOICES = {"flip_blend": FLIP_BLENDS}
+"""The allowed values of the string-valued [solver] keys."""
+
+
 def _parse_solver(sol: dict) -> SolverSettings:
     allowed = {f.name: f for f in fields(SolverSettings)}
     _check_keys("solver", sol, allowed)
-    limits = {"flip_ratio": (0, 1), "cfl": (0, 2), "max_dt": (0, 1), "max_correction": (0, 1)}
+    limits = {"flip_ratio": (0, 1), "cfl": (0, 2), "max_dt": (0, 1), "max_correction": (0, 1),
+              "flip_time": (0, 10), "flip_loose_phi": (0, 1.2)}
     kwargs = {}
     for key, value in sol.items():
         default = allowed[key].default
@@ -213,12 +218,19 @@ def _parse_solver(sol: dict) -> SolverSettings:
             if not isinstance(value, bool):
                 raise SceneError(f"[solver] {key} = {value!r}: must be true or false")
             kwargs[key] = value
+        elif isinstance(default, str):
+            choices = CHOICES[key]
+            if value not in choices:
+                raise SceneError(f"[solver] {key} = {value!r}: must be one of "
+                                 + ", ".join(f'"{c}"' for c in choices))
+            kwargs[key] = value
         elif isinstance(default, int):
             kwargs[key] = int(_number("solver", key, value, low=1, integer=True))
         else:
             lo, hi = limits.get(key, (0, None))
             kwargs[key] = float(_number("solver", key, value, low=lo, high=hi,
-                                        low_open=key not in ("flip_ratio", "staggered_inner_reduction")))
+                                        low_open=key not in ("flip_ratio", "staggered_inner_reduction",
+                                                                     "flip_loose_phi")))
     return SolverSettings(**kwargs)
 
 

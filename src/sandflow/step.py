@@ -41,6 +41,11 @@ SURFACE_PHI = 0.3
 ``extrapolate_surface_change``)."""
 
 
+LOOSE_RAMP = 0.2
+"""Width in phi of the ramp from PIC to the blend's FLIP fraction below
+``SolverSettings.flip_loose_phi``."""
+
+
 BODY_GRAVITY_CFL = 0.07
 """With dynamic bodies the time step also keeps g dt^2 <= BODY_GRAVITY_CFL h: the distance a body
 resting on sand is predicted to fall in one step (before the pressure holds it) stays a small
@@ -394,7 +399,11 @@ def step(model: Model, state: State, dt: float) -> StepStats:
     else:
         v_pic, dv_particle = coupling.gather(x_local, v_new, dv_faces)
     v_flip = state.v + dv_particle
-    r = s.flip_ratio
+    r = s.flip_fraction(dt)         # per step or per unit time (``SolverSettings.flip_blend``)
+    if s.flip_loose_phi > 0 and 0 < r:
+        phi_p = transfer.gather(grid, x_local, fields.phi)
+        ramp = np.clip((phi_p - (s.flip_loose_phi - LOOSE_RAMP)) / LOOSE_RAMP, 0.0, 1.0)
+        r = (r * ramp)[:, None]
     state.v = r * v_flip + (1 - r) * v_pic
     x_before, before = state.x.copy(), [b.copy() for b in bodies]
     state.x += dt * v_pic
