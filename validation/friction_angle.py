@@ -1,5 +1,8 @@
-"""The scene key ``friction_angle``: calibration of ``Material.alpha_for_pile_angle`` and a check
-that the shipped mapping gives piles at the requested angle.
+"""The scene key ``friction_angle`` with the box yield set (``[material] yield = "box"``):
+calibration of ``Material.alpha_for_pile_angle`` and a check that the shipped mapping gives
+piles at the requested angle. Every run here uses the box (``repose.release`` and
+``repose.release_3d`` default to it); the cone, the default yield set since 5c155e4, maps
+``friction_angle`` by its own law mu = tan(theta) and is checked in ``friction_angle_cone``.
 
 Calibration: released 2D piles (``repose.release``: validation/scenes/repose_2d.toml, a 0.4 m x
 0.15 m block, h = 0.01 m) for alpha in CAL_ALPHAS and flip_ratio in CAL_FLIPS, jitter seeds
@@ -86,7 +89,7 @@ def run(ctx):
     ok = sum(abs(np.mean(g) - t) <= TOLERANCE_DEG for (f, t), (_, g, _) in checks.items())
     tops = {f: PILE_ANGLE_TABLE[f][-1][1] for f in PILE_ANGLE_TABLE}
     ctx.summary.append(
-        f"**`friction_angle` is now a measured calibration** (`Material.alpha_for_pile_angle`, "
+        f"**Box yield set: `friction_angle` is a measured calibration** (`Material.alpha_for_pile_angle`, "
         f"table per flip_ratio): {ok} of {len(checks)} requested angles land within "
         f"+-{TOLERANCE_DEG} deg on the mean of {len(seeds)} seed(s) ("
         + ", ".join(f"{t:g} -> {np.mean(g):.1f}" + (" PIC" if f == 0 else "")
@@ -152,6 +155,9 @@ def _check_axes(ax, span, ylabel, title, fontsize):
 
 def _section(cal, checks, flips, alphas, seeds, table_dev):
     L = ["## friction_angle calibration\n",
+         "**Box yield set** (`[material] yield = \"box\"`): the measured tables below are what "
+         "`friction_angle` inverts for the box only; with the cone (the default) it means "
+         "mu = tan(theta) (section friction_angle with the cone).\n",
          "Analysis `validation/friction_angle.py`, using the release runs of `validation/repose.py` "
          "(scene `validation/scenes/repose_2d.toml`: a 0.4 m x 0.15 m block released on a 1.6 m "
          f"floor, h = 0.01 m, 160 x 30 cells, 2 x 2 particles per cell, jitter seeds {list(seeds)}). "
@@ -255,14 +261,14 @@ def wall_confined(d):
     return bool(edge > 0.2 * H.max())
 
 
-def release_3d_free(ctx, alpha, flip, seed=0):
+def release_3d_free(ctx, alpha, flip, seed=0, yield_set="box"):
     """``repose.release_3d`` on the first floor of FLOORS on which the deposit is not
     ``wall_confined`` (the scene's 0.8 m first); "floor" says which, "confined_at" lists the
     smaller floors' (floor, axes, diagonals) angles, "still_confined" is true where even the
     largest floor was too small."""
     confined = []
     for floor in FLOORS:
-        d = repose.release_3d(ctx, alpha, flip, seed=seed, floor=floor)
+        d = repose.release_3d(ctx, alpha, flip, seed=seed, floor=floor, yield_set=yield_set)
         if not wall_confined(d) or floor == FLOORS[-1]:
             return dict(d, floor=floor, confined_at=confined, still_confined=wall_confined(d))
         confined.append((floor, d["axis_angle"], d["diag_angle"]))

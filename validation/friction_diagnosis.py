@@ -148,7 +148,8 @@ def pile(ctx, alpha=0.5, flip=0.0, stag=(3, 0.3), var="none", seed=0, end=3.0):
         sc = scene("repose_2d", [f"material.alpha={alpha}", f"solver.flip_ratio={flip}",
                                  f"solver.staggered_iterations={stag[0]}",
                                  f"solver.staggered_inner_reduction={stag[1]}",
-                                 f"particles.seed={seed}", f"time.end={end}"])
+                                 f"particles.seed={seed}", f"time.end={end}",
+                                 "material.yield=box"])     # a diagnosis of the box
         hist = {"t": [], "angle": [], "v99": []}
 
         def sample(model, state):
@@ -169,7 +170,8 @@ def pile(ctx, alpha=0.5, flip=0.0, stag=(3, 0.3), var="none", seed=0, end=3.0):
 
 def collapse(ctx, flip, stag, seed):
     extra = [f"solver.staggered_iterations={stag[0]}",
-             f"solver.staggered_inner_reduction={stag[1]}"] + ([f"particles.seed={seed}"] if seed else [])
+             f"solver.staggered_inner_reduction={stag[1]}", "material.yield=box"] \
+        + ([f"particles.seed={seed}"] if seed else [])
     label = f"collapse a=2 flip={flip} stag={stag[0]}/{stag[1]} seed={seed}"
     return lube.collapse(ctx, 2.0, flip=flip, case=CASE, label=label, extra=extra)
 
@@ -185,7 +187,7 @@ def layer(ctx, alpha, theta, var="rough_floor"):
         g, th, h = 9.81, math.radians(theta), 0.01
         data = {"domain": {"size": [1.6, 0.2], "cell_size": h,
                            "gravity": [g * math.sin(th), -g * math.cos(th)]},
-                "material": {"alpha": alpha}, "time": {"end": LAYER["end"]},
+                "material": {"alpha": alpha, "yield": "box"}, "time": {"end": LAYER["end"]},
                 "sand": [{"shape": "box", "min": [0.3, 0.0], "max": [1.3, LAYER["rows"] * h]}],
                 "solver": {"flip_ratio": 0.0}}
         model, state = build(parse_scene(data))

@@ -223,14 +223,19 @@ def run(ctx):
     rd = [_mean(res[(a, H, None)], "runout") / float(lube_runout(a)) for a in fine]
     rp = [_mean(res[(a, H, 0.0)], "runout") / float(lube_runout(a)) for a in fine if (a, H, 0.0) in res]
     hd = [_mean(res[(a, H, None)], "H_inf") / float(lube_height(a)) for a in fine]
+    ts = [_mean(res[(a, H, None)], "t_front99") for a in fine]
+    sp = [(lambda lo_hi, m: (lo_hi[1] - lo_hi[0]) / m)(_spread(res[(a, H, f)], "runout"),
+                                                         _mean(res[(a, H, f)], "runout"))
+          for a in fine for f in (None, 0.0) if (a, H, f) in res] or [0.0]
     if fine:
         ctx.summary.append(
             f"**Column collapse (2D, L0/h = {L0 / H:.0f}, alpha = 0.5):** for a = {fine[0]:g}-{fine[-1]:g} "
             f"the default settings run out {min(rd):.2f}-{max(rd):.2f} times Lube et al.'s law and leave "
             f"final heights {min(hd):.2f}-{max(hd):.2f} times theirs; PIC runs out "
             + (f"{min(rp):.2f}-{max(rp):.2f} times" if rp else "-")
-            + ". The front stops after about 3 sqrt(H0/g), as in DEM. Runouts are neither "
-            "reproducible across jitter seeds (tens of percent) nor converged in h (see Convergence).")
+            + f". Yield set: the default cone. The front stops after {min(ts):.1f}-{max(ts):.1f} "
+            f"sqrt(H0/g) (DEM: about 3.5); one run's runout moves by up to {max(sp):.0%} of the "
+            "mean with the jitter seed.")
 
 
 def _plots(ctx, res, aspects):
@@ -315,8 +320,8 @@ def _section(res, aspects, pile=None):
     L.append(f"Scene `validation/scenes/lube2005_collapse_2d.toml`, analysis "
              f"`validation/lube2005_collapse.py`. L0 = {L0} m, h = {H} m (L0/h = {L0 / H:.0f}); for "
              f"a >= {COARSE_MIN_A:g} also h = {COARSE_H} m (L0/h = {L0 / COARSE_H:.0f}) to show the "
-             f"effect of resolution (the table rows use L0/h = {L0 / H:.0f}); alpha = 0.5; default "
-             f"solver settings (FLIP ratio 0.95) unless marked PIC. Each setting is run with the "
+             f"effect of resolution (the table rows use L0/h = {L0 / H:.0f}); alpha = 0.5, the "
+             f"default yield set (the cone); default solver settings (FLIP ratio 0.95) unless marked PIC. Each setting is run with the "
              f"jitter seeds {list(SEEDS)} (PIC at a = 8: seed 0 only, to save time): mean "
              f"(min-max). Runs end at {END_TAU:g} sqrt(H0/g) or when 99% of the grains are slower "
              f"than 0.5% of sqrt(g H0) for sqrt(H0/g). The runout is the front of the contiguous "
@@ -360,27 +365,25 @@ def _findings(res, aspects, pile):
     F.append("- **Runout with the default settings, against Lube.** For a >= 1 the default FLIP ratio "
              "gives " + ", ".join(f"{ratio_d[a]:.2f}" for a in big) + " times Lube's runout (a = "
              + ", ".join(f"{a:g}" for a in big) + "). With PIC the same columns give "
-             + ", ".join(f"{ratio_p[a]:.2f}" for a in big if a in ratio_p) + " times, i.e. "
-             "PIC is close to the experiments at this resolution for moderate a. At a = 0.5 both are "
-             f"short ({ratio_d.get(0.5, float('nan')):.2f} and {ratio_p.get(0.5, float('nan')):.2f}): "
-             "the column is 5 cells high, and only its corner fails.")
+             + ", ".join(f"{ratio_p[a]:.2f}" for a in big if a in ratio_p) + " times. At a = 0.5: "
+             f"{ratio_d.get(0.5, float('nan')):.2f} and {ratio_p.get(0.5, float('nan')):.2f} "
+             "(the column is 5 cells high, and only its corner fails).")
     ed, ep = _exponent(res, aspects, "runout", None), _exponent(res, aspects, "runout", 0.0)
     hd, hp = _exponent(res, aspects, "H_inf", None), _exponent(res, aspects, "H_inf", 0.0)
     F.append(f"- **Scaling with a (a >= 2, L0/h = {L0 / H:.0f}):** runout ~ a^{ed:.2f} (default) and "
-             f"a^{ep:.2f} (PIC), against Lube's a^(2/3) for a > 2.3 (so PIC, close to Lube at a = 2-4, "
-             f"overshoots at larger a); final height ~ a^{hd:.2f} "
+             f"a^{ep:.2f} (PIC), against Lube's a^(2/3) for a > 2.3; final height ~ a^{hd:.2f} "
              f"(default) and a^{hp:.2f} (PIC), against a^0.4 (Lube) or a^(1/3) (Lajeunesse). The "
-             "final heights are 30-45% below Lube's a^0.4 curve with the default settings and closer "
-             "with PIC; both references for H_inf are from secondary sources, and Lajeunesse's curve "
-             "(drawn with the prefactor that joins its two branches) lies lower.")
-    angles = (f" (repose case: alpha = 0.5 settles at {pile['PIC']:.1f} deg with PIC and "
-              f"{pile['default']:.1f} deg, still falling, with the default FLIP ratio, where the box "
-              f"predicts 45 deg)") if {"PIC", "default"} <= set(pile) else ""
-    F.append("- **Why the deposits are too long and too low:** the same arrest that makes piles too "
-             f"flat{angles} shapes the surface of every deposit, and a flatter deposit of the same "
-             "area is longer and lower. The default FLIP ratio's continued surface creep and the "
-             "grains it throws ahead add to it. Raising alpha does not help much: the pile angle "
-             "saturates for alpha >= 0.6 (repose case).")
+             "final heights are " + ", ".join(
+                 f"{_mean(res[(a, H, None)], 'H_inf') / float(lube_height(a)):.2f}" for a in fine)
+             + " times Lube's a^0.4 curve with the default settings (a = "
+             + ", ".join(f"{a:g}" for a in fine) + "); both references for H_inf are from "
+             "secondary sources, and Lajeunesse's curve (drawn with the prefactor that joins its "
+             "two branches) lies lower.")
+    F.append("- **Yield set.** These runs use the default yield set, the cone (`yield = \"cone\"`, "
+             "sqrt(J2) <= mu p, mu = sqrt(3/2) alpha = 0.61 at alpha = 0.5, since 5c155e4), and the "
+             "converging density correction (ba1353d); the report before measured the box and the "
+             "old density correction (a = 8, default settings: runout 10.9, final height 1.97; "
+             "a = 2: 2.42 and 1.18).")
     F.append("- **One run is not a measurement.** A different jitter seed moves the runout by up to "
              "the min-max ranges in the table (tens of percent, most with the default FLIP ratio and "
              "at large a); grains thrown ahead of the front make the 99.9% quantile much larger and "

@@ -32,6 +32,9 @@ from .framework import fmt, run_record
 CASE = "repose"
 ALPHAS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.85, 1.0)
 MAIN_ALPHAS = (0.3, 0.5, 0.7)
+CONE_ALPHAS = (0.3, 0.5, 0.7, 1.0)   # box and cone side by side (issue 13)
+ROUND_ALPHA = 0.5
+ROUND_SPREAD_DEG = 2.0     # the 8 azimuths' slopes of a round 3D pile agree within this
 DEFAULT_FLIP = 0.95
 SETTLE_SPEED = 0.005       # [m/s] 99% of the grains slower than this for 0.3 s = settled
 POUR = {"rate": 0.01, "width": 0.02, "duration": 3.0, "every": 0.02, "speed": 0.3}
@@ -80,16 +83,18 @@ def flank_fit(x, H, lo=0.2, hi=0.8):
 
 # ---------------------------------------------------------------------------- release
 
-def release(ctx, alpha, flip, h=0.01, end=3.0, seed=0):
-    label = f"release alpha={alpha} flip={flip} h={h}" + (f" seed={seed}" if seed else "")
-    params = {"alpha": alpha, "flip": flip, "h": h, "end": end, "v": 4}
+def release(ctx, alpha, flip, h=0.01, end=3.0, seed=0, yield_set="box"):
+    """``yield_set``: "box" (thesis eq. 5.15; what this case measured before the cone became
+    the default, and what PILE_ANGLE_TABLE calibrates) or "cone"."""
+    label = f"release {yield_set} alpha={alpha} flip={flip} h={h}" + (f" seed={seed}" if seed else "")
+    params = {"alpha": alpha, "flip": flip, "h": h, "end": end, "v": 4, "yield": yield_set}
     if seed:
         params["seed"] = seed
 
     def fn():
         sc = scene("repose_2d", [f"material.alpha={alpha}", f"solver.flip_ratio={flip}",
                                  f"domain.cell_size={h}", f"time.end={end}",
-                                 f"particles.seed={seed}"])
+                                 f"particles.seed={seed}", f"material.yield={yield_set}"])
         hist = {"t": [], "angle": []}
 
         def sample(model, state):
@@ -114,14 +119,14 @@ def release(ctx, alpha, flip, h=0.01, end=3.0, seed=0):
 
 # ---------------------------------------------------------------------------- pour
 
-def pour(ctx, alpha, flip, h=0.01):
-    label = f"pour alpha={alpha} flip={flip} h={h}"
-    params = {"alpha": alpha, "flip": flip, "h": h, "pour": POUR, "v": 2}
+def pour(ctx, alpha, flip, h=0.01, yield_set="box"):
+    label = f"pour {yield_set} alpha={alpha} flip={flip} h={h}"
+    params = {"alpha": alpha, "flip": flip, "h": h, "pour": POUR, "v": 2, "yield": yield_set}
 
     def fn():
         import time
         sc = scene("repose_pour_2d", [f"material.alpha={alpha}", f"solver.flip_ratio={flip}",
-                                      f"domain.cell_size={h}"])
+                                      f"domain.cell_size={h}", f"material.yield={yield_set}"])
         model, state = build(sc)
         xc = sc.size[0] / 2
         rng = np.random.default_rng(1)
@@ -180,7 +185,7 @@ def wedge(ctx, alpha, beta, flip=0.0, h=0.01, extra=()):
 
     def fn():
         sc = scene("repose_wedge_2d", [f"material.alpha={alpha}", f"solver.flip_ratio={flip}",
-                                       f"domain.cell_size={h}", *extra])
+                                       f"domain.cell_size={h}", "material.yield=box", *extra])
         model, state = build(sc)
         xc = sc.size[0] / 2
         keep = state.x[:, 1] <= WEDGE_CREST - np.abs(state.x[:, 0] - xc) * math.tan(math.radians(beta))
@@ -221,7 +226,8 @@ def stress_use(ctx, alpha=0.5, t_flow=0.25):
     def fn():
         from sandflow.friction import edge_pressure
         from sandflow.step import particles_to_grid
-        sc = scene("repose_2d", [f"material.alpha={alpha}", "solver.flip_ratio=0"])
+        sc = scene("repose_2d", [f"material.alpha={alpha}", "solver.flip_ratio=0",
+                                 "material.yield=box"])      # the box's stresses (u, w)
         snaps = {}
 
         def sample(model, state):
@@ -269,12 +275,12 @@ def stress_use(ctx, alpha=0.5, t_flow=0.25):
 
 # ---------------------------------------------------------------------------- 3D
 
-def release_3d(ctx, alpha, flip=0.0, seed=0, floor=0.8):
+def release_3d(ctx, alpha, flip=0.0, seed=0, floor=0.8, yield_set="box"):
     """Coarse 3D release; flank slopes along the x and y mid-lines and the two diagonals.
     ``floor``: side of the square domain [m] (the scene's 0.8; the block stays in the middle)."""
-    label = f"3D release alpha={alpha} flip={flip} h=0.02" + (f" seed={seed}" if seed else "") \
-        + (f" floor={floor}" if floor != 0.8 else "")
-    params = {"alpha": alpha, "flip": flip, "v": 1}
+    label = f"3D release {yield_set} alpha={alpha} flip={flip} h=0.02" \
+        + (f" seed={seed}" if seed else "") + (f" floor={floor}" if floor != 0.8 else "")
+    params = {"alpha": alpha, "flip": flip, "v": 1, "yield": yield_set}
     if seed:
         params["seed"] = seed
     if floor != 0.8:
@@ -285,7 +291,8 @@ def release_3d(ctx, alpha, flip=0.0, seed=0, floor=0.8):
         sc = scene("repose_3d", [f"material.alpha={alpha}", f"solver.flip_ratio={flip}",
                                  f"particles.seed={seed}", f"domain.size=[{floor}, {floor}, 0.24]",
                                  f"sand.1.min=[{lo:.4f}, {lo:.4f}, 0.0]",
-                                 f"sand.1.max=[{hi:.4f}, {hi:.4f}, 0.16]"])
+                                 f"sand.1.max=[{hi:.4f}, {hi:.4f}, 0.16]",
+                                 f"material.yield={yield_set}"])
         r = simulate(sc, sample_dt=0.05, settle_speed=SETTLE_SPEED, settle_time=0.3, min_time=0.5)
         Hxy = column_heights(r.model, r.state)
         h = r.model.grid.cell_size
@@ -304,6 +311,301 @@ def release_3d(ctx, alpha, flip=0.0, seed=0, floor=0.8):
                 "H": Hxy, "t_end": float(r.state.t), "_runs": [run_record(CASE, label, r)]}
 
     return ctx.measure(CASE, label, params, fn)
+
+
+# ---------------------------------------------------------------------------- round 3D pile
+
+def round_pile(alpha, yield_set="cone", h=0.02, radius=0.16, height=0.16, floor=0.8, end=3.0,
+               angle_of=None):
+    """A round column (radius 8, height 8 cells at h = 0.02, PIC) released in the middle of a
+    square floor; the flank slope [deg] along 8 azimuths (0, 22.5, ..., 157.5 deg: the grid
+    axes, the diagonals and between), each the mean of the two flanks of the column heights
+    sampled (bilinearly) along the line through the centre. ``angle_of(r, H)``: the slope of a
+    profile (default: ``flank_fit``'s mean). Returns (slopes by azimuth, column heights, run)
+    (tests/physics/test_friction_cone.py uses the same set-up)."""
+    import time as _time
+
+    from scipy.ndimage import map_coordinates
+
+    from sandflow.scene import parse_scene
+
+    if angle_of is None:
+        def angle_of(x, H):
+            return flank_fit(x, H)["mean"]
+    c = floor / 2
+    data = {"domain": {"size": [floor, floor, height + 0.08], "cell_size": h},
+            "material": {"alpha": alpha, "yield": yield_set}, "time": {"end": end},
+            "sand": [{"shape": "box", "min": [c - radius, c - radius, 0.0],
+                      "max": [c + radius, c + radius, height]}],
+            "solver": {"flip_ratio": 0.0}}
+    model, state = build(parse_scene(data))
+    keep = np.hypot(state.x[:, 0] - c, state.x[:, 1] - c) <= radius
+    state.x, state.v, state.m = (np.ascontiguousarray(a[keep]) for a in (state.x, state.v, state.m))
+    t0 = _time.perf_counter()
+    advance(model, state, end)
+    wall = _time.perf_counter() - t0
+    heights = column_heights(model, state)
+    r = np.arange(-floor / 2 + h / 4, floor / 2, h / 2)
+    slopes = {}
+    for k in range(8):
+        phi = math.pi * k / 8
+        px = (c + r * math.cos(phi)) / h - 0.5
+        py = (c + r * math.sin(phi)) / h - 0.5
+        slopes[22.5 * k] = float(angle_of(r, map_coordinates(heights, [px, py], order=1)))
+
+    class _R:
+        pass
+    run = _R()
+    run.model, run.state, run.steps, run.wall = model, state, state.steps, wall
+    return slopes, heights, run
+
+
+def round_pile_measure(ctx, alpha, yield_set):
+    label = f"3D round pile {yield_set} alpha={alpha} PIC h=0.02"
+    params = {"alpha": alpha, "yield": yield_set, "v": 1}
+
+    def fn():
+        slopes, heights, r = round_pile(alpha, yield_set=yield_set)
+        return {"slopes": {str(k): v for k, v in slopes.items()}, "H": heights,
+                "_runs": [run_record(CASE, label, r)]}
+
+    return ctx.measure(CASE, label, params, fn)
+
+
+# ---------------------------------------------------------------------------- box and cone
+
+def band(alpha):
+    """The cone's band for a pile's slope [deg]: (atan(mu), asin(mu)), mu = sqrt(3/2) alpha:
+    a flowing layer arrests at atan(mu), no slope steeper than asin(mu) can stand (``theory``)."""
+    return theory.cone_flowing(alpha), theory.cone_static(alpha)
+
+
+def side_by_side(ctx):
+    """Release (PIC, seeds SEEDS; default FLIP, seeds SEEDS) and pour (PIC and default FLIP)
+    at CONE_ALPHAS, the 3D block release and the 3D round pile at alpha = 0.5, for both yield
+    sets."""
+    alphas = (0.3, 0.5) if ctx.quick else CONE_ALPHAS
+    seeds = (0,) if ctx.quick else SEEDS
+    out = {"alphas": alphas, "seeds": seeds, "rel": {}, "pour": {}, "r3": {}, "round": {}}
+    for ys in ("cone", "box"):
+        for a in alphas:
+            for flip in (0.0, DEFAULT_FLIP):
+                runs = [release(ctx, a, flip, seed=s, yield_set=ys) for s in seeds]
+                out["rel"][(ys, a, flip)] = dict(
+                    runs[0], angle=float(np.mean([r["angle"] for r in runs])),
+                    seeds=[r["angle"] for r in runs], t_ends=[r["t_end"] for r in runs])
+                out["pour"][(ys, a, flip)] = pour(ctx, a, flip, yield_set=ys)
+        if not ctx.quick:
+            out["r3"][ys] = release_3d(ctx, ROUND_ALPHA, yield_set=ys)
+            out["round"][ys] = round_pile_measure(ctx, ROUND_ALPHA, ys)
+    _rows_both(ctx, out)
+    _plot_both(ctx, out)
+    return out
+
+
+def _in_band(v, a):
+    lo, hi = band(a)
+    return lo <= v <= hi
+
+
+def _band_error(v, a):
+    lo, hi = band(a)
+    return "in the band" if lo <= v <= hi else (f"{v - lo:+.1f} deg below atan(mu)" if v < lo
+                                                 else f"{v - hi:+.1f} deg above asin(mu)")
+
+
+def _rows_both(ctx, out):
+    sec = "angle-of-repose-2d"
+    for a in out["alphas"]:
+        lo, hi = band(a)
+        for ys in ("cone", "box"):
+            for kind, flip, d in (("release", 0.0, out["rel"][(ys, a, 0.0)]),
+                                  ("release", DEFAULT_FLIP, out["rel"][(ys, a, DEFAULT_FLIP)]),
+                                  ("pour", 0.0, out["pour"][(ys, a, 0.0)]),
+                                  ("pour", DEFAULT_FLIP, out["pour"][(ys, a, DEFAULT_FLIP)])):
+                what = "PIC" if flip == 0 else f"default FLIP {flip}"
+                v = d["angle"]
+                sd = d.get("seeds", [])
+                spread = (f" [seeds {min(sd):.1f} - {max(sd):.1f}]" if len(sd) > 1 else "")
+                if ys == "cone":
+                    status = "pass" if _in_band(v, a) else "fail"
+                    err = _band_error(v, a) + spread
+                else:
+                    status = "info"
+                    ref_box = theory.box_flowing(a)
+                    err = (f"{v - ref_box:+.1f} deg from the box's arrest "
+                           f"{ref_box:.1f}; cone band: {_band_error(v, a)}" + spread)
+                ctx.row(case=CASE, quantity=f"{ys}: pile angle, {kind}, alpha = {a} "
+                                            f"(mu = {theory.eta(a):.2f}), {what}",
+                        reference=f"cone yield set, atan(mu) (band up to asin(mu) = {hi:.1f} deg)",
+                        ref_value=lo, value=v, unit="deg", tolerance="inside the band"
+                        + ("" if ys == "cone" else " (box: for information)"),
+                        status=status, error=err, section=sec)
+    for ys, d in out["round"].items():
+        sl = np.array(list(d["slopes"].values()))
+        spread = float(sl.max() - sl.min())
+        ok = spread <= ROUND_SPREAD_DEG
+        ctx.row(case=CASE, quantity=f"{ys}: 3D round pile, alpha = {ROUND_ALPHA} (PIC, h = 0.02): "
+                                    "spread of the slopes along 8 azimuths",
+                reference="isotropy: 0", ref_value=0.0, value=spread, unit="deg",
+                tolerance=f"<= {ROUND_SPREAD_DEG} deg" + ("" if ys == "cone" else
+                                                            " (box: for information)"),
+                status=("pass" if ok else "fail") if ys == "cone" else "info",
+                error=f"slopes {sl.min():.1f} - {sl.max():.1f} deg, mean {sl.mean():.1f}; cone "
+                      f"band: {_band_error(float(sl.mean()), ROUND_ALPHA)}", section=sec)
+    for ys, d in out["r3"].items():
+        ctx.row(case=CASE, quantity=f"{ys}: 3D square block released, alpha = {ROUND_ALPHA} "
+                                    "(PIC, h = 0.02): slope along the axes minus along the diagonals",
+                reference="isotropy: 0", ref_value=0.0,
+                value=d["axis_angle"] - d["diag_angle"], unit="deg",
+                tolerance="info (the diagonals start at the block's corners)", status="info",
+                error=f"axes {d['axis_angle']:.1f}, diagonals {d['diag_angle']:.1f} deg",
+                section=sec)
+
+
+def _plot_both(ctx, out):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(1, 3, figsize=(15, 4.6))
+    ax = axs[0]
+    ag = np.linspace(0.05, 1.05, 200)
+    ax.fill_between(ag, [band(a)[0] for a in ag], [band(a)[1] for a in ag], color="tab:blue",
+                    alpha=0.15, label="cone band [atan(mu), asin(mu)]")
+    ax.plot(ag, [theory.box_flowing(a) for a in ag], "k-", lw=0.8, label="box arrest (theory)")
+    alphas = out["alphas"]
+    colors = {"cone": "tab:blue", "box": "tab:red"}
+    for ys in ("cone", "box"):
+        c = colors[ys]
+        ax.plot(alphas, [out["rel"][(ys, a, 0.0)]["angle"] for a in alphas], "o-", color=c,
+                label=f"{ys}: release PIC")
+        ax.plot(alphas, [out["rel"][(ys, a, DEFAULT_FLIP)]["angle"] for a in alphas], "s--",
+                mfc="none", color=c, label=f"{ys}: release FLIP {DEFAULT_FLIP}")
+        ax.plot(alphas, [out["pour"][(ys, a, 0.0)]["angle"] for a in alphas], "^:", color=c,
+                label=f"{ys}: pour PIC")
+        ax.plot(alphas, [out["pour"][(ys, a, DEFAULT_FLIP)]["angle"] for a in alphas], "v:",
+                mfc="none", color=c, label=f"{ys}: pour FLIP {DEFAULT_FLIP}")
+    ax.set_xlabel("alpha (mu = sqrt(3/2) alpha)")
+    ax.set_ylabel("pile angle [deg]")
+    ax.set_ylim(0, 70)
+    ax.set_title("2D piles, h = 0.01 m: box and cone", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6, loc="upper left")
+    ax = axs[1]
+    for ys in ("cone", "box"):
+        for a, ls in zip(alphas, ("-", "--", "-.", ":")):
+            d = out["rel"][(ys, a, 0.0)]
+            ax.plot(d["x"], d["H"], ls, color=colors[ys], lw=1,
+                    label=f"{ys}, alpha = {a}: {d['angle']:.1f} deg")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("H(x) [m]")
+    ax.set_title("release deposits, PIC, seed 0 (heights exaggerated)", fontsize=9)
+    ax.legend(fontsize=6, ncol=2)
+    ax = axs[2]
+    lo, hi = band(ROUND_ALPHA)
+    ax.axhspan(lo, hi, color="tab:blue", alpha=0.15, label="cone band")
+    for ys, d in out["round"].items():
+        az = [float(k) for k in d["slopes"]]
+        ax.plot(az, list(d["slopes"].values()), "o-", color=colors[ys], label=f"{ys}: round pile")
+    for ys, d in out["r3"].items():
+        ax.plot([0, 90], [d["fits"]["x"]["mean"], d["fits"]["y"]["mean"]], "s", mfc="none",
+                color=colors[ys], label=f"{ys}: square block, axes")
+        ax.plot([45, 135], [d["fits"]["diagonal"]["mean"], d["fits"]["anti-diagonal"]["mean"]],
+                "D", mfc="none", color=colors[ys], label=f"{ys}: square block, diagonals")
+    ax.set_xlabel("azimuth [deg] (0, 90: grid axes; 45, 135: diagonals)")
+    ax.set_ylabel("flank slope [deg]")
+    ax.set_title(f"3D, alpha = {ROUND_ALPHA}, PIC, h = 0.02 m", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6)
+    ctx.save_figure(fig, "repose_box_vs_cone.png")
+
+
+def _section_both(out, ctx):
+    alphas, seeds = out["alphas"], out["seeds"]
+    L = ["## Angle of repose (2D)\n",
+         "### Box and cone side by side\n",
+         "Since commit 5c155e4 the default yield set is the cone (`[material] yield = \"cone\"`, "
+         "eq. 5.4 itself: sqrt(J2) <= mu p, mu = sqrt(3/2) alpha, `src/sandflow/friction_cone.py`); "
+         "the box (`yield = \"box\"`, thesis eq. 5.15, |s_ij| <= alpha p) is kept for comparison. "
+         "For the cone a pile's slope should lie in the band [atan(mu), asin(mu)]: a flowing "
+         "layer arrests at atan(mu), no slope steeper than asin(mu) can stand (derivation below). "
+         "Same scenes and measures as the box subsection below (release of the 0.4 m x 0.15 m "
+         "block, h = 0.01 m, mean of the two flanks; pour from the 2 cm spout), same alpha for "
+         f"both sets. Release: mean of the jitter seeds {list(seeds)}; PIC runs end when settled, "
+         "default-FLIP runs when settled or at 3 s. Pour: one run. 3D (alpha = 0.5, PIC, "
+         "h = 0.02 m): the square block of `repose_3d.toml` (slopes along the axes and the "
+         "diagonals, which start at its corners), and a round column of radius 0.16 m and "
+         "height 0.16 m released on a 0.8 m floor for 3 s (`round_pile`: slopes along 8 "
+         "azimuths, 22.5 deg apart; tests/physics/test_friction_cone.py uses the same set-up).\n",
+         "![box and cone](repose_box_vs_cone.png)\n",
+         "| alpha | mu | cone band [deg] | release PIC: cone / box (seeds) | release FLIP "
+         f"{DEFAULT_FLIP}: cone / box | pour PIC: cone / box | pour FLIP {DEFAULT_FLIP}: "
+         "cone / box | box arrest (theory) |",
+         "|---|---|---|---|---|---|---|---|"]
+    for a in alphas:
+        lo, hi = band(a)
+
+        def pair(key, table):
+            c, b = table[("cone",) + key], table[("box",) + key]
+            mark = "" if _in_band(c["angle"], a) else " (out)"
+            return f"{c['angle']:.1f}{mark} / {b['angle']:.1f}"
+        rc, rb = out["rel"][("cone", a, 0.0)], out["rel"][("box", a, 0.0)]
+        seeds_txt = (f" (cone {', '.join(f'{v:.1f}' for v in rc['seeds'])}; box "
+                     f"{', '.join(f'{v:.1f}' for v in rb['seeds'])})" if len(seeds) > 1 else "")
+        L.append(f"| {a} | {theory.eta(a):.2f} | {lo:.1f} - {hi:.1f} | "
+                 f"{pair((a, 0.0), out['rel'])}{seeds_txt} | {pair((a, DEFAULT_FLIP), out['rel'])} | "
+                 f"{pair((a, 0.0), out['pour'])} | {pair((a, DEFAULT_FLIP), out['pour'])} | "
+                 f"{theory.box_flowing(a):.1f} |")
+    L.append("\n(out): the cone's value lies outside its band. Default-FLIP release runs: "
+             + "; ".join(f"{ys} alpha = {a}: ended at " + ", ".join(
+                 f"{t:.2f}" for t in out["rel"][(ys, a, DEFAULT_FLIP)]["t_ends"]) + " s"
+                 for ys in ("cone", "box") for a in alphas) + " (3.00 s: still moving).\n")
+    if out["round"]:
+        L.append("3D, alpha = 0.5 (mu = 0.61, band "
+                 f"{band(ROUND_ALPHA)[0]:.1f} - {band(ROUND_ALPHA)[1]:.1f} deg):\n")
+        L.append("| yield set | round pile: slopes at azimuth 0 / 22.5 / ... / 157.5 deg | "
+                 "spread | mean | square block: x / y / diagonal / anti-diagonal | axes - "
+                 "diagonals |")
+        L.append("|---|---|---|---|---|---|")
+        for ys in ("cone", "box"):
+            d, q = out["round"][ys], out["r3"][ys]
+            sl = np.array(list(d["slopes"].values()))
+            f = q["fits"]
+            L.append(f"| {ys} | " + " / ".join(f"{v:.1f}" for v in sl)
+                     + f" | {sl.max() - sl.min():.1f} | {sl.mean():.1f} | "
+                     f"{f['x']['mean']:.1f} / {f['y']['mean']:.1f} / {f['diagonal']['mean']:.1f}"
+                     f" / {f['anti-diagonal']['mean']:.1f} | "
+                     f"{q['axis_angle'] - q['diag_angle']:+.1f} |")
+        L.append("")
+    L.append("Not re-measured for the cone: the cut wedges, the FLIP-ratio sweep, the 6 s creep "
+             "run, the grid refinement and the stress use, which follow for the box only.\n")
+    return "\n".join(L)
+
+
+def _summary_both(out):
+    alphas = out["alphas"]
+    c = [out["rel"][("cone", a, 0.0)]["angle"] for a in alphas]
+    b = [out["rel"][("box", a, 0.0)]["angle"] for a in alphas]
+    inside = sum(_in_band(out[k][("cone", a, f)]["angle"], a) for k in ("rel", "pour")
+                 for a in alphas for f in (0.0, DEFAULT_FLIP))
+    t = ("**Pile angle, cone (the default) against box (2D, h = 0.01 m):** released PIC piles at "
+         "alpha = " + " / ".join(f"{a:g}" for a in alphas) + ": cone "
+         + " / ".join(f"{v:.1f}" for v in c) + " deg, box " + " / ".join(f"{v:.1f}" for v in b)
+         + " deg; the cone's band [atan(mu), asin(mu)] is "
+         + " / ".join(f"{band(a)[0]:.1f}-{band(a)[1]:.1f}" for a in alphas) + " deg. "
+         f"{inside} of {4 * len(alphas)} cone piles (release and pour, PIC and FLIP "
+         f"{DEFAULT_FLIP}) lie in the band.")
+    if out["round"]:
+        parts = []
+        for ys in ("cone", "box"):
+            sl = np.array(list(out["round"][ys]["slopes"].values()))
+            q = out["r3"][ys]
+            parts.append(f"{ys}: round pile {sl.min():.1f}-{sl.max():.1f} deg (spread "
+                         f"{sl.max() - sl.min():.1f}), square block axes {q['axis_angle']:.1f} / "
+                         f"diagonals {q['diag_angle']:.1f} deg")
+        t += " 3D (alpha = 0.5, PIC, h = 0.02): " + "; ".join(parts) + "."
+    return t
 
 
 # ---------------------------------------------------------------------------- the case
@@ -339,6 +641,7 @@ def run(ctx):
 
     use = stress_use(ctx)
     r3 = {} if ctx.quick else {a: release_3d(ctx, a) for a in (0.5,)}
+    both = side_by_side(ctx)
 
     mapping = _mapping(rel, alphas)
     _rows(ctx, rel, pours, wedges, mapping)
@@ -350,9 +653,12 @@ def run(ctx):
                 section="angle-of-repose-2d")
     _plots(ctx, rel, pours, wedges, conv, creep, alphas, flips)
     ctx.sections[CASE] = _section(rel, pours, wedges, conv, creep, mapping, alphas, flips, use, r3)
+    ctx.sections[CASE] = _section_both(both, ctx) + "\n" + ctx.sections[CASE]
+    ctx.summary.append(_summary_both(both))
     main = [a for a in MAIN_ALPHAS if (a, 0.0) in rel]
     ctx.summary.append(
-        "**Pile angle (2D) is far below the model's own prediction.** Settled PIC piles at alpha = "
+        "**The box yield set (`yield = \"box\"`, kept for comparison): pile angle (2D) far below "
+        "its own prediction.** Settled PIC piles at alpha = "
         + " / ".join(f"{a}" for a in main) + ": " + " / ".join(f"{rel[(a, 0.0)]['angle']:.1f}" for a in main)
         + " deg; the implemented box yield set predicts " + " / ".join(f"{theory.box_flowing(a):.1f}" for a in main)
         + " deg, the method text's cone (and the old `friction_angle` mapping) "
@@ -494,7 +800,10 @@ def _plots(ctx, rel, pours, wedges, conv, creep, alphas, flips):
 
 def _section(rel, pours, wedges, conv, creep, m, alphas, flips, use, r3):
     L = []
-    L.append("## Angle of repose (2D)\n")
+    L.append("### The box yield set in detail\n")
+    L.append("Everything in this subsection is measured with `[material] yield = \"box\"` "
+             "(thesis eq. 5.15), which was the only yield set when it was written; its findings "
+             "are the box's.\n")
     L.append("Scenes `validation/scenes/repose_2d.toml` (release of a 0.4 m x 0.15 m block), "
              "`repose_pour_2d.toml` (pour from a 2 cm spout at 0.01 m^2/s for 3 s, then 1 s "
              "to settle) and `repose_wedge_2d.toml` (a wedge cut at angle beta, left for 1 s; it "
@@ -546,7 +855,7 @@ def _section(rel, pours, wedges, conv, creep, m, alphas, flips, use, r3):
     L.append("### Findings\n")
     L.append(_findings(rel, pours, wedges, conv, creep, m, alphas, use))
     if r3:
-        L.append("### 3D (coarse)\n")
+        L.append("### 3D (coarse, box)\n")
         L.append("Scene `validation/scenes/repose_3d.toml`: a 0.32 m x 0.32 m x 0.16 m block, h = 0.02 m "
                  "(40 x 40 x 12 cells, 8 cells high, so +-2 deg is the best one can read), PIC. Flank "
                  "slopes from the column heights along the x and y mid-lines and along the two "

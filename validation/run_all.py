@@ -17,12 +17,15 @@ import sys
 import time
 import traceback
 
-from . import (archimedes, convergence, friction_angle, friction_diagnosis, hydrostatics,
-               invariance, lube2005_collapse, repose, report, uehara2003_impact)
+from . import (archimedes, convergence, friction_angle, friction_angle_cone, friction_diagnosis,
+               hydrostatics, inclined_layer, invariance, lube2005_collapse, repose, report,
+               uehara2003_impact)
 from .framework import Context
 
 CASES = {
+    "inclined_layer": inclined_layer,
     "repose": repose,
+    "friction_angle_cone": friction_angle_cone,
     "friction_angle": friction_angle,
     "friction_diagnosis": friction_diagnosis,
     "lube2005_collapse": lube2005_collapse,

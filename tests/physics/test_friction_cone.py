@@ -6,47 +6,14 @@ The layer is long (2 m, 200 cells, 12 cells deep in 2D) because its free ends sl
 the friction, and in a 1 m layer that disturbance reaches the middle within the 0.6 s
 (mu = 0.3 at atan(mu) - 2.5 deg: rows 7-9 of the middle moved 0.7-1.8 cells in a 1 m layer,
 at most 0.02 cell in a 2 m one). The floor is 4x rougher than the sand so that the layer's own
-friction decides."""
+friction decides. The set-up is ``validation.inclined_layer.tilted_layer`` (make validate runs
+the same layers for both yield sets and in 3D towards the axis too)."""
 import math
 
 import numpy as np
 import pytest
 
-from sandflow.scene import build, parse_scene
-from sandflow.simulation import advance
-
-from .helpers import column_heights
-
-
-def tilted_layer(mu, theta_deg, dim=2, azimuth_deg=0.0, yield_set="cone", end=0.6):
-    """Displacement [cells] along the tilt of the middle fifth of a layer, per initial row."""
-    g, th = 9.81, math.radians(theta_deg)
-    if dim == 2:
-        h, rows, length = 0.01, 12, 2.0
-        size = [length + 0.6, (rows + 6) * h]
-        gravity = [g * math.sin(th), -g * math.cos(th)]
-        sand = {"shape": "box", "min": [0.3, 0.0], "max": [0.3 + length, rows * h]}
-    else:
-        h, rows, length = 0.025, 6, 1.5
-        az = math.radians(azimuth_deg)
-        size = [length + 0.6, length + 0.6, (rows + 6) * h]
-        gravity = [g * math.sin(th) * math.cos(az), g * math.sin(th) * math.sin(az),
-                   -g * math.cos(th)]
-        sand = {"shape": "box", "min": [0.3, 0.3, 0.0], "max": [0.3 + length] * 2 + [rows * h]}
-    alpha = mu / math.sqrt(1.5)
-    data = {"domain": {"size": size, "cell_size": h, "gravity": gravity},
-            "material": {"alpha": alpha, "yield": yield_set, "wall_friction": 4 * mu},
-            "time": {"end": end}, "sand": [sand], "solver": {"flip_ratio": 0.0}}
-    model, state = build(parse_scene(data))
-    x0 = state.x.copy()
-    advance(model, state, end)
-    centre = 0.3 + length / 2
-    middle = np.all(np.abs(x0[:, :dim - 1] - centre) < 0.1 * length, axis=1)
-    direction = np.array(gravity[:dim - 1] + [0.0])
-    direction /= np.linalg.norm(direction)
-    moved = (state.x - x0) @ direction / h
-    return np.array([moved[middle & (x0[:, -1] >= j * h) & (x0[:, -1] < (j + 1) * h)].mean()
-                     for j in range(rows)])
+from validation.inclined_layer import tilted_layer
 
 
 @pytest.mark.parametrize("mu", [0.3, 0.5, 0.7, 1.0])
@@ -77,30 +44,14 @@ def round_pile_slopes(alpha, yield_set="cone", h=0.02, radius=0.16, height=0.16,
                       end=3.0):
     """A round column (radius 8, height 8 cells, PIC) released on a 0.8 m floor; the flank slope
     [deg] along 8 azimuths (0, 22.5, ..., 157.5 deg: the grid axes, the diagonals and between),
-    each the mean of the two flanks (``validation.repose.flank_fit`` on the column heights
-    sampled along the line through the centre)."""
-    from scipy.ndimage import map_coordinates
+    each the mean of the two flanks of the column heights sampled along the line through the
+    centre. The set-up is ``validation.repose.round_pile`` (make validate runs it for both
+    yield sets); the slope of a profile is this suite's ``_flank_angle_profile``."""
+    from validation.repose import round_pile
 
     from .test_validation_fast import _flank_angle_profile
-    c = floor / 2
-    data = {"domain": {"size": [floor, floor, height + 0.08], "cell_size": h},
-            "material": {"alpha": alpha, "yield": yield_set}, "time": {"end": end},
-            "sand": [{"shape": "box", "min": [c - radius, c - radius, 0.0],
-                      "max": [c + radius, c + radius, height]}],
-            "solver": {"flip_ratio": 0.0}}
-    model, state = build(parse_scene(data))
-    keep = np.hypot(state.x[:, 0] - c, state.x[:, 1] - c) <= radius
-    state.x, state.v, state.m = (np.ascontiguousarray(a[keep]) for a in (state.x, state.v, state.m))
-    advance(model, state, end)
-    heights = column_heights(model, state)
-    r = np.arange(-floor / 2 + h / 4, floor / 2, h / 2)
-    slopes = {}
-    for k in range(8):
-        phi = math.pi * k / 8
-        px = (c + r * math.cos(phi)) / h - 0.5
-        py = (c + r * math.sin(phi)) / h - 0.5
-        slopes[22.5 * k] = _flank_angle_profile(r, map_coordinates(heights, [px, py], order=1))
-    return slopes
+    return round_pile(alpha, yield_set=yield_set, h=h, radius=radius, height=height,
+                      floor=floor, end=end, angle_of=_flank_angle_profile)[0]
 
 
 def test_3d_round_pile_is_round_and_stands_in_the_cone_band():
