@@ -171,6 +171,15 @@ def sweep(ctx, quick=False):
     return res
 
 
+def box_runs(ctx, aspects):
+    """The same collapses with the box yield set (L0/h = 10, seed 0), default FLIP and PIC:
+    {(a, flip): run} (flip None = the default ratio)."""
+    return {(a, flip): collapse(ctx, a, flip=flip, extra=("material.yield=box",),
+                                label=f"box a={a} L0={L0} h={H}"
+                                + (f" flip={flip}" if flip is not None else ""))
+            for a in aspects for flip in (None, 0.0)}
+
+
 def best(res, a, flip):
     """The runs of aspect ratio a at the finest grid with more than one seed (else the finest)."""
     keys = sorted((k for k in res if k[0] == a and k[2] == flip), key=lambda k: (len(res[k]) > 1, -k[1]))
@@ -214,11 +223,26 @@ def run(ctx):
                 status="pass" if abs(err) <= TIME_TOLERANCE else "fail", error=f"{err:+.0%}",
                 section=sec)
     _plots(ctx, res, aspects)
+    box = {} if ctx.quick else box_runs(ctx, aspects)
+    for a in aspects:
+        for flip, what in ((None, "default FLIP"), (0.0, "PIC")):
+            if (a, flip) not in box:
+                continue
+            k = best(res, a, flip)
+            b, c = box[(a, flip)], _mean(res[k], "runout")
+            ref = float(lube_runout(a))
+            ctx.row(case=CASE, quantity=f"box yield set: runout (L-L0)/L0, a = {a}, L0/h = "
+                                        f"{L0 / H:.0f}, {what}, seed 0 (cone: {c:.2f})",
+                    reference="Lube et al. 2005", ref_value=ref, value=b["runout"],
+                    tolerance="info (the box, for comparison)", status="info",
+                    error=f"{b['runout'] / ref - 1:+.0%}; final height H/L0 {b['H_inf']:.2f} "
+                          f"(cone {_mean(res[k], 'H_inf'):.2f}, Lube {float(lube_height(a)):.2f})",
+                    section=sec)
     pile = {}
     for r in ctx.rows:          # the repose case's angles at alpha = 0.5, if it ran before
         if r.case == "repose" and r.quantity.startswith("pile angle, release, alpha = 0.5 ("):
             pile["PIC" if "PIC" in r.quantity else "default"] = r.value
-    ctx.sections[CASE] = _section(res, aspects, pile)
+    ctx.sections[CASE] = _section(res, aspects, pile, box)
     fine = [a for a in aspects if (a, H, None) in res and a >= 1]
     rd = [_mean(res[(a, H, None)], "runout") / float(lube_runout(a)) for a in fine]
     rp = [_mean(res[(a, H, 0.0)], "runout") / float(lube_runout(a)) for a in fine if (a, H, 0.0) in res]
@@ -235,7 +259,11 @@ def run(ctx):
             + (f"{min(rp):.2f}-{max(rp):.2f} times" if rp else "-")
             + f". Yield set: the default cone. The front stops after {min(ts):.1f}-{max(ts):.1f} "
             f"sqrt(H0/g) (DEM: about 3.5); one run's runout moves by up to {max(sp):.0%} of the "
-            "mean with the jitter seed.")
+            "mean with the jitter seed."
+            + (" The box (same code, seed 0) runs out " + ", ".join(
+                f"{box[(a, None)]['runout'] / float(lube_runout(a)):.2f}" for a in fine
+                if (a, None) in box) + " times Lube (default FLIP, a = "
+               + ", ".join(f"{a:g}" for a in fine if (a, None) in box) + ")." if box else ""))
 
 
 def _plots(ctx, res, aspects):
@@ -315,7 +343,7 @@ def _cell(runs, key, digits=2):
     return f"{m:.{digits}f} ({lo:.{digits}f}-{hi:.{digits}f})"
 
 
-def _section(res, aspects, pile=None):
+def _section(res, aspects, pile=None, box=None):
     L = ["## Granular column collapse (2D, Lube et al. 2005)\n"]
     L.append(f"Scene `validation/scenes/lube2005_collapse_2d.toml`, analysis "
              f"`validation/lube2005_collapse.py`. L0 = {L0} m, h = {H} m (L0/h = {L0 / H:.0f}); for "
@@ -343,6 +371,24 @@ def _section(res, aspects, pile=None):
     walls = sorted({(k[0], k[1]) for k, runs in res.items() if any(at_wall(r) for r in runs)})
     if walls:
         L.append(f"\nThe deposit reached the far wall in (a, h) = {walls}: those runouts are lower bounds.")
+    if box:
+        L.append("\nThe same collapses with the box yield set (`material.yield=box`, L0/h = "
+                 f"{L0 / H:.0f}, seed 0), against the cone's mean above:\n")
+        L.append("| a | runout default: cone / box | runout PIC: cone / box | H_inf/L0 default: "
+                 "cone / box | H_inf/L0 PIC: cone / box | Lube runout / H_inf |")
+        L.append("|---|---|---|---|---|---|")
+        for a in aspects:
+            kd, kp = (a, H, None), (a, H, 0.0)
+            if kd not in res or (a, None) not in box:
+                continue
+            cells = []
+            for key in ("runout", "H_inf"):
+                for k, f in ((kd, None), (kp, 0.0)):
+                    c = _mean(res[k], key) if k in res else float("nan")
+                    cells.append(f"{c:.2f} / {box[(a, f)][key]:.2f}")
+            L.append(f"| {a} | " + " | ".join(cells)
+                     + f" | {float(lube_runout(a)):.2f} / {float(lube_height(a)):.2f} |")
+        L.append("")
     L.append(_findings(res, aspects, pile or {}))
     L.append(COLLAPSE_NOTES)
     return "\n".join(L)
