@@ -171,6 +171,15 @@ def sweep(ctx, quick=False):
     return res
 
 
+def box_runs(ctx, aspects):
+    """The same collapses with the box yield set (L0/h = 10, seed 0), default FLIP and PIC:
+    {(a, flip): run} (flip None = the default ratio)."""
+    return {(a, flip): collapse(ctx, a, flip=flip, extra=("material.yield=box",),
+                                label=f"box a={a} L0={L0} h={H}"
+                                + (f" flip={flip}" if flip is not None else ""))
+            for a in aspects for flip in (None, 0.0)}
+
+
 def best(res, a, flip):
     """The runs of aspect ratio a at the finest grid with more than one seed (else the finest)."""
     keys = sorted((k for k in res if k[0] == a and k[2] == flip), key=lambda k: (len(res[k]) > 1, -k[1]))
@@ -214,23 +223,47 @@ def run(ctx):
                 status="pass" if abs(err) <= TIME_TOLERANCE else "fail", error=f"{err:+.0%}",
                 section=sec)
     _plots(ctx, res, aspects)
+    box = {} if ctx.quick else box_runs(ctx, aspects)
+    for a in aspects:
+        for flip, what in ((None, "default FLIP"), (0.0, "PIC")):
+            if (a, flip) not in box:
+                continue
+            k = best(res, a, flip)
+            b, c = box[(a, flip)], _mean(res[k], "runout")
+            ref = float(lube_runout(a))
+            ctx.row(case=CASE, quantity=f"box yield set: runout (L-L0)/L0, a = {a}, L0/h = "
+                                        f"{L0 / H:.0f}, {what}, seed 0 (cone: {c:.2f})",
+                    reference="Lube et al. 2005", ref_value=ref, value=b["runout"],
+                    tolerance="info (the box, for comparison)", status="info",
+                    error=f"{b['runout'] / ref - 1:+.0%}; final height H/L0 {b['H_inf']:.2f} "
+                          f"(cone {_mean(res[k], 'H_inf'):.2f}, Lube {float(lube_height(a)):.2f})",
+                    section=sec)
     pile = {}
     for r in ctx.rows:          # the repose case's angles at alpha = 0.5, if it ran before
         if r.case == "repose" and r.quantity.startswith("pile angle, release, alpha = 0.5 ("):
             pile["PIC" if "PIC" in r.quantity else "default"] = r.value
-    ctx.sections[CASE] = _section(res, aspects, pile)
+    ctx.sections[CASE] = _section(res, aspects, pile, box)
     fine = [a for a in aspects if (a, H, None) in res and a >= 1]
     rd = [_mean(res[(a, H, None)], "runout") / float(lube_runout(a)) for a in fine]
     rp = [_mean(res[(a, H, 0.0)], "runout") / float(lube_runout(a)) for a in fine if (a, H, 0.0) in res]
     hd = [_mean(res[(a, H, None)], "H_inf") / float(lube_height(a)) for a in fine]
+    ts = [_mean(res[(a, H, None)], "t_front99") for a in fine]
+    sp = [(lambda lo_hi, m: (lo_hi[1] - lo_hi[0]) / m)(_spread(res[(a, H, f)], "runout"),
+                                                         _mean(res[(a, H, f)], "runout"))
+          for a in fine for f in (None, 0.0) if (a, H, f) in res] or [0.0]
     if fine:
         ctx.summary.append(
             f"**Column collapse (2D, L0/h = {L0 / H:.0f}, alpha = 0.5):** for a = {fine[0]:g}-{fine[-1]:g} "
             f"the default settings run out {min(rd):.2f}-{max(rd):.2f} times Lube et al.'s law and leave "
             f"final heights {min(hd):.2f}-{max(hd):.2f} times theirs; PIC runs out "
             + (f"{min(rp):.2f}-{max(rp):.2f} times" if rp else "-")
-            + ". The front stops after about 3 sqrt(H0/g), as in DEM. Runouts are neither "
-            "reproducible across jitter seeds (tens of percent) nor converged in h (see Convergence).")
+            + f". Yield set: the default cone. The front stops after {min(ts):.1f}-{max(ts):.1f} "
+            f"sqrt(H0/g) (DEM: about 3.5); one run's runout moves by up to {max(sp):.0%} of the "
+            "mean with the jitter seed."
+            + (" The box (same code, seed 0) runs out " + ", ".join(
+                f"{box[(a, None)]['runout'] / float(lube_runout(a)):.2f}" for a in fine
+                if (a, None) in box) + " times Lube (default FLIP, a = "
+               + ", ".join(f"{a:g}" for a in fine if (a, None) in box) + ")." if box else ""))
 
 
 def _plots(ctx, res, aspects):
@@ -310,13 +343,13 @@ def _cell(runs, key, digits=2):
     return f"{m:.{digits}f} ({lo:.{digits}f}-{hi:.{digits}f})"
 
 
-def _section(res, aspects, pile=None):
+def _section(res, aspects, pile=None, box=None):
     L = ["## Granular column collapse (2D, Lube et al. 2005)\n"]
     L.append(f"Scene `validation/scenes/lube2005_collapse_2d.toml`, analysis "
              f"`validation/lube2005_collapse.py`. L0 = {L0} m, h = {H} m (L0/h = {L0 / H:.0f}); for "
              f"a >= {COARSE_MIN_A:g} also h = {COARSE_H} m (L0/h = {L0 / COARSE_H:.0f}) to show the "
-             f"effect of resolution (the table rows use L0/h = {L0 / H:.0f}); alpha = 0.5; default "
-             f"solver settings (FLIP ratio 0.95) unless marked PIC. Each setting is run with the "
+             f"effect of resolution (the table rows use L0/h = {L0 / H:.0f}); alpha = 0.5, the "
+             f"default yield set (the cone); default solver settings (FLIP ratio 0.95) unless marked PIC. Each setting is run with the "
              f"jitter seeds {list(SEEDS)} (PIC at a = 8: seed 0 only, to save time): mean "
              f"(min-max). Runs end at {END_TAU:g} sqrt(H0/g) or when 99% of the grains are slower "
              f"than 0.5% of sqrt(g H0) for sqrt(H0/g). The runout is the front of the contiguous "
@@ -338,6 +371,24 @@ def _section(res, aspects, pile=None):
     walls = sorted({(k[0], k[1]) for k, runs in res.items() if any(at_wall(r) for r in runs)})
     if walls:
         L.append(f"\nThe deposit reached the far wall in (a, h) = {walls}: those runouts are lower bounds.")
+    if box:
+        L.append("\nThe same collapses with the box yield set (`material.yield=box`, L0/h = "
+                 f"{L0 / H:.0f}, seed 0), against the cone's mean above:\n")
+        L.append("| a | runout default: cone / box | runout PIC: cone / box | H_inf/L0 default: "
+                 "cone / box | H_inf/L0 PIC: cone / box | Lube runout / H_inf |")
+        L.append("|---|---|---|---|---|---|")
+        for a in aspects:
+            kd, kp = (a, H, None), (a, H, 0.0)
+            if kd not in res or (a, None) not in box:
+                continue
+            cells = []
+            for key in ("runout", "H_inf"):
+                for k, f in ((kd, None), (kp, 0.0)):
+                    c = _mean(res[k], key) if k in res else float("nan")
+                    cells.append(f"{c:.2f} / {box[(a, f)][key]:.2f}")
+            L.append(f"| {a} | " + " | ".join(cells)
+                     + f" | {float(lube_runout(a)):.2f} / {float(lube_height(a)):.2f} |")
+        L.append("")
     L.append(_findings(res, aspects, pile or {}))
     L.append(COLLAPSE_NOTES)
     return "\n".join(L)
@@ -360,27 +411,25 @@ def _findings(res, aspects, pile):
     F.append("- **Runout with the default settings, against Lube.** For a >= 1 the default FLIP ratio "
              "gives " + ", ".join(f"{ratio_d[a]:.2f}" for a in big) + " times Lube's runout (a = "
              + ", ".join(f"{a:g}" for a in big) + "). With PIC the same columns give "
-             + ", ".join(f"{ratio_p[a]:.2f}" for a in big if a in ratio_p) + " times, i.e. "
-             "PIC is close to the experiments at this resolution for moderate a. At a = 0.5 both are "
-             f"short ({ratio_d.get(0.5, float('nan')):.2f} and {ratio_p.get(0.5, float('nan')):.2f}): "
-             "the column is 5 cells high, and only its corner fails.")
+             + ", ".join(f"{ratio_p[a]:.2f}" for a in big if a in ratio_p) + " times. At a = 0.5: "
+             f"{ratio_d.get(0.5, float('nan')):.2f} and {ratio_p.get(0.5, float('nan')):.2f} "
+             "(the column is 5 cells high, and only its corner fails).")
     ed, ep = _exponent(res, aspects, "runout", None), _exponent(res, aspects, "runout", 0.0)
     hd, hp = _exponent(res, aspects, "H_inf", None), _exponent(res, aspects, "H_inf", 0.0)
     F.append(f"- **Scaling with a (a >= 2, L0/h = {L0 / H:.0f}):** runout ~ a^{ed:.2f} (default) and "
-             f"a^{ep:.2f} (PIC), against Lube's a^(2/3) for a > 2.3 (so PIC, close to Lube at a = 2-4, "
-             f"overshoots at larger a); final height ~ a^{hd:.2f} "
+             f"a^{ep:.2f} (PIC), against Lube's a^(2/3) for a > 2.3; final height ~ a^{hd:.2f} "
              f"(default) and a^{hp:.2f} (PIC), against a^0.4 (Lube) or a^(1/3) (Lajeunesse). The "
-             "final heights are 30-45% below Lube's a^0.4 curve with the default settings and closer "
-             "with PIC; both references for H_inf are from secondary sources, and Lajeunesse's curve "
-             "(drawn with the prefactor that joins its two branches) lies lower.")
-    angles = (f" (repose case: alpha = 0.5 settles at {pile['PIC']:.1f} deg with PIC and "
-              f"{pile['default']:.1f} deg, still falling, with the default FLIP ratio, where the box "
-              f"predicts 45 deg)") if {"PIC", "default"} <= set(pile) else ""
-    F.append("- **Why the deposits are too long and too low:** the same arrest that makes piles too "
-             f"flat{angles} shapes the surface of every deposit, and a flatter deposit of the same "
-             "area is longer and lower. The default FLIP ratio's continued surface creep and the "
-             "grains it throws ahead add to it. Raising alpha does not help much: the pile angle "
-             "saturates for alpha >= 0.6 (repose case).")
+             "final heights are " + ", ".join(
+                 f"{_mean(res[(a, H, None)], 'H_inf') / float(lube_height(a)):.2f}" for a in fine)
+             + " times Lube's a^0.4 curve with the default settings (a = "
+             + ", ".join(f"{a:g}" for a in fine) + "); both references for H_inf are from "
+             "secondary sources, and Lajeunesse's curve (drawn with the prefactor that joins its "
+             "two branches) lies lower.")
+    F.append("- **Yield set.** These runs use the default yield set, the cone (`yield = \"cone\"`, "
+             "sqrt(J2) <= mu p, mu = sqrt(3/2) alpha = 0.61 at alpha = 0.5, since 5c155e4), and the "
+             "converging density correction (ba1353d); the report before measured the box and the "
+             "old density correction (a = 8, default settings: runout 10.9, final height 1.97; "
+             "a = 2: 2.42 and 1.18).")
     F.append("- **One run is not a measurement.** A different jitter seed moves the runout by up to "
              "the min-max ranges in the table (tens of percent, most with the default FLIP ratio and "
              "at large a); grains thrown ahead of the front make the 99.9% quantile much larger and "
