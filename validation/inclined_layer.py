@@ -48,20 +48,24 @@ class _Run:
         self.model, self.state, self.wall, self.steps = model, state, wall, state.steps
 
 
-def layer_run(mu, theta_deg, dim=2, azimuth_deg=0.0, yield_set="cone", end=None):
-    """Run the tilted layer; returns (displacement per initial row [cells], run)."""
+def layer_run(mu, theta_deg, dim=2, azimuth_deg=0.0, yield_set="cone", end=None,
+              geometry=None):
+    """Run the tilted layer; returns (displacement per initial row [cells], run).
+    geometry: (cell size [m], rows, length [m]) instead of the case's own."""
     from sandflow.scene import build, parse_scene
     from sandflow.simulation import advance
 
     end = (0.6 if dim == 2 else 0.8) if end is None else end
     g, th = 9.81, math.radians(theta_deg)
+    if geometry is not None:
+        h, rows, length = geometry
+    else:
+        h, rows, length = (0.01, 12, 2.0) if dim == 2 else (0.025, 6, 1.5)
     if dim == 2:
-        h, rows, length = 0.01, 12, 2.0
         size = [length + 0.6, (rows + 6) * h]
         gravity = [g * math.sin(th), -g * math.cos(th)]
         sand = {"shape": "box", "min": [0.3, 0.0], "max": [0.3 + length, rows * h]}
     else:
-        h, rows, length = 0.025, 6, 1.5
         az = math.radians(azimuth_deg)
         size = [length + 0.6, length + 0.6, (rows + 6) * h]
         gravity = [g * math.sin(th) * math.cos(az), g * math.sin(th) * math.sin(az),
@@ -86,11 +90,12 @@ def layer_run(mu, theta_deg, dim=2, azimuth_deg=0.0, yield_set="cone", end=None)
     return per_row, _Run(model, state, wall)
 
 
-def tilted_layer(mu, theta_deg, dim=2, azimuth_deg=0.0, yield_set="cone", end=0.6):
+def tilted_layer(mu, theta_deg, dim=2, azimuth_deg=0.0, yield_set="cone", end=0.6,
+                 geometry=None):
     """Displacement [cells] along the tilt of the middle fifth of a layer, per initial row
     (the function the tests call; ``layer_run`` without the run)."""
     return layer_run(mu, theta_deg, dim=dim, azimuth_deg=azimuth_deg, yield_set=yield_set,
-                     end=end)[0]
+                     end=end, geometry=geometry)[0]
 
 
 def measure(ctx, mu, offset, yield_set, dim=2, azimuth=0.0):

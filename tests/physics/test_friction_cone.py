@@ -29,14 +29,16 @@ def test_2d_layer_holds_below_atan_mu_and_flows_above(mu):
 
 
 def test_3d_layer_holds_below_atan_mu_and_flows_above_along_the_diagonal():
-    """The same in 3D (mu = 0.5, 6 cells of 2.5 cm deep, 1.5 m square, 0.8 s), tilted towards
-    the diagonal of x and y, where the box is weakest. Measured at 0.6 s (validation has the
-    axis too): held 0.08 cell (axis) / 0.06 (diagonal); flowing rows 0-3 1.69 / 1.65 cells,
-    the two directions alike (isotropic)."""
+    """The same in 3D, tilted towards the diagonal of x and y, where the box is weakest: mu =
+    0.5, a coarse layer for the fast tier (5 cells of 3 cm deep, 1.2 m square, 1.0 s; the
+    validation case inclined_layer runs 6 cells of 2.5 cm, 1.5 m, 0.8 s, along the axis and
+    the diagonal: held 0.024 / 0.019 cell, flowing 2.60 / 2.52 cells). Measured here: held
+    0.044 cell, flowing rows 0-2 2.39 cells (1.74 at 0.8 s)."""
     base = math.degrees(math.atan(0.5))
-    held = tilted_layer(0.5, base - 2.5, dim=3, azimuth_deg=45.0, end=0.8)
+    coarse = (0.03, 5, 1.2)
+    held = tilted_layer(0.5, base - 2.5, dim=3, azimuth_deg=45.0, end=1.0, geometry=coarse)
     assert np.abs(held[:-2]).max() < 0.5, held
-    flowing = tilted_layer(0.5, base + 2.5, dim=3, azimuth_deg=45.0, end=0.8)
+    flowing = tilted_layer(0.5, base + 2.5, dim=3, azimuth_deg=45.0, end=1.0, geometry=coarse)
     assert flowing[:-2].mean() > 2.0, flowing
 
 
