@@ -305,7 +305,7 @@ class FrictionProblem:
         """The projection's set count for the first block of bounds ``m_first`` (cells): the
         3D box's triples or the cone's balls; 0 for the 2D box (a plain box)."""
         if self.ball_k > 0 or self.mask.grid.dim == 3:
-            return int(np.count_nonzero(m_first > 0)) if m_first is not None else 0
+            return int(np.count_nonzero(m_first > 0))
         return 0
 
     def _n_cells_sets(self) -> int:

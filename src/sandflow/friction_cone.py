@@ -144,11 +144,10 @@ class ConeFrictionProblem(FrictionProblem):
         self.ball_k = self.k
         self.lipschitz = 4.0 if d == 2 else 8.0       # module docstring, tested
         self.interior = interior_edges(mask)
-        self._interior_flat = np.ascontiguousarray(
+        self._cone_interior = np.ascontiguousarray(
             np.concatenate([e.ravel() for e in self.interior]).astype(np.int8))
         self._shape3 = (tuple(int(n) for n in grid.shape) + (0,))[:3]
         self._flat_args = self.box._flat_args
-        self._cone_interior = self._interior_flat
         self._n_box = self.box_packing.size
         self._matrix = None
 
@@ -157,13 +156,13 @@ class ConeFrictionProblem(FrictionProblem):
         """T v: the box layout's unknowns (``FrictionProblem``) of the stresses v describes."""
         nx, ny, nz = self._shape3
         return cone_to_box(np.ascontiguousarray(vec, dtype=np.float64), nx, ny, nz,
-                           self._interior_flat)
+                           self._cone_interior)
 
     def from_box(self, g) -> np.ndarray:
         """T^T g for g in the box layout."""
         nx, ny, nz = self._shape3
         return box_to_cone(np.ascontiguousarray(g, dtype=np.float64), nx, ny, nz,
-                           self._interior_flat)
+                           self._cone_interior)
 
     @cached_property
     def map_matrix(self) -> sp.csr_matrix:
@@ -226,14 +225,16 @@ class ConeFrictionProblem(FrictionProblem):
         start = sum(int(np.prod(grid.face_shape(a))) for a in range(axis))
         g = self.matrix_csr[start + idx]
         width = self._row_width
-        cols = np.zeros((idx.size, width), dtype=np.int64)
+        counts = np.diff(g.indptr)
+        rows = np.repeat(np.arange(idx.size), counts)
+        slot = np.arange(g.indices.size) - np.repeat(g.indptr[:-1], counts)
+        # padding points at a real column of its row (adds 0), or column 0 for empty rows
+        first = np.where(counts > 0, g.indices[np.minimum(g.indptr[:-1], g.indices.size - 1)]
+                         if g.indices.size else 0, 0)
+        cols = np.repeat(first[:, None], width, axis=1).astype(np.int64)
         coefs = np.zeros((idx.size, width))
-        for r in range(idx.size):
-            a, b = g.indptr[r], g.indptr[r + 1]
-            cols[r, :b - a] = g.indices[a:b]
-            coefs[r, :b - a] = g.data[a:b]
-            if b > a:       # padding points at a real column of the row (adds 0)
-                cols[r, b - a:] = g.indices[a]
+        cols[rows, slot] = g.indices
+        coefs[rows, slot] = g.data
         return cols, coefs
 
     @cached_property
@@ -249,7 +250,7 @@ class ConeFrictionProblem(FrictionProblem):
         """A2 vec = T^T A2_box T vec (compiled; same as ``apply_A_reference`` to rounding)."""
         shape, c0, c1, c2 = self._flat_args
         return cone_apply_flat(np.ascontiguousarray(vec, dtype=np.float64), shape, c0, c1, c2,
-                               self._interior_flat, self.box_packing.size)
+                               self._cone_interior, self.box_packing.size)
 
     def bounds(self, alpha, p_cell, p_wall, phi=None, wall_mu=None):
         """Per-unknown bound (packed like the unknowns): sqrt(3) alpha p~ on each cell's ball
