@@ -126,7 +126,8 @@ def compile_warmup(dim: int, bodies: bool = False, steps: int = 3) -> float:
     """Step a tiny scene of the same dimension (overlapping sand blocks, so that the density
     correction runs too; a sphere if ``bodies``) so that every Numba kernel a step may use is
     compiled, or loaded from the cache, before anything is timed. Returns its wall time [s]."""
-    from sandflow.scene import build, parse_scene
+    from sandflow.scene import parse_scene
+    from sandflow.simulation import build
     from sandflow.step import step, time_step
 
     n = 0.4

@@ -24,8 +24,9 @@ import sandflow  # noqa: F401  (before NumPy: single-threaded BLAS, see sandflow
 import _common as C   # noqa: E402
 import numpy as np    # noqa: E402
 
-from sandflow.scene import build, load_scene, parse_scene     # noqa: E402
-from sandflow.simulation import advance          # noqa: E402
+from sandflow.scene import load_scene, parse_scene     # noqa: E402
+
+from sandflow.simulation import advance, build          # noqa: E402
 from sandflow.step import step, time_step        # noqa: E402
 
 SCENE = Path(__file__).resolve().parents[1] / "scenes" / "spheres_impact_2d.toml"

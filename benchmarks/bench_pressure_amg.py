@@ -25,7 +25,8 @@ import sandflow  # noqa: F401  (first: it asks for single-threaded BLAS before N
 import numpy as np
 
 from sandflow import pressure as pressure_module
-from sandflow.scene import build, parse_scene
+from sandflow.scene import parse_scene
+from sandflow.simulation import build
 from sandflow.step import step, time_step
 
 SCENES = {

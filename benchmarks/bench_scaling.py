@@ -43,7 +43,8 @@ def pile(dim, domain, block=0.2, h=0.01, active=True, height=None):
 
 
 def measure(data, steps):
-    from sandflow.scene import build, parse_scene
+    from sandflow.scene import parse_scene
+    from sandflow.simulation import build
     model, state = build(parse_scene(data))
     r = C.run_steps(model, state, steps, warmup=1)
     r.update(particles=state.count, cells=int(np.prod(model.grid.shape)),

@@ -20,7 +20,9 @@ from pathlib import Path
 import sandflow  # noqa: F401  (first: it asks for single-threaded BLAS before NumPy loads)
 import numpy as np
 
-from sandflow.scene import build, parse_scene
+from sandflow.scene import parse_scene
+
+from sandflow.simulation import build
 from sandflow.step import step, time_step
 
 CASES = {

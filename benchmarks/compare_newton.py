@@ -89,7 +89,8 @@ def sandflow_scene(block, voxel, friction, density, per_cell, width_factor=3.0,
 
 
 def sandflow_worker(a) -> dict:
-    from sandflow.scene import build, parse_scene
+    from sandflow.scene import parse_scene
+    from sandflow.simulation import build
     from sandflow.step import step, time_step
 
     compile_s = C.compile_warmup(3)

@@ -32,7 +32,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from sandflow import friction as friction_module
-from sandflow.scene import build, parse_scene
+from sandflow.scene import parse_scene
+from sandflow.simulation import build
 from sandflow.step import step, time_step
 
 ROOT = Path(__file__).resolve().parent.parent

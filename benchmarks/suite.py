@@ -79,7 +79,9 @@ def run_case(name: str, steps: int, warmup: int, budget: float | None,
     default the simulator's)."""
     import numpy as np
 
-    from sandflow.scene import build, parse_scene
+    from sandflow.scene import parse_scene
+
+    from sandflow.simulation import build
 
     data = scene_data(name, yield_set)
     compile_s = C.compile_warmup(len(data["domain"]["size"]), bool(data.get("body")))

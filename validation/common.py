@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sandflow.scene import Scene, build, load_scene
-from sandflow.simulation import advance
+from sandflow.scene import Scene, load_scene
+
+from sandflow.simulation import advance, build
 from sandflow.step import Model, State, particles_to_grid
 
 SCENES = Path(__file__).resolve().parent / "scenes"

@@ -24,8 +24,9 @@ import math
 
 import numpy as np
 
-from sandflow.scene import build, parse_scene
-from sandflow.simulation import advance
+from sandflow.scene import parse_scene
+
+from sandflow.simulation import advance, build
 
 from . import lube2005_collapse as lube
 from . import theory

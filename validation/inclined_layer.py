@@ -52,8 +52,8 @@ def layer_run(mu, theta_deg, dim=2, azimuth_deg=0.0, yield_set="cone", end=None,
               geometry=None):
     """Run the tilted layer; returns (displacement per initial row [cells], run).
     geometry: (cell size [m], rows, length [m]) instead of the case's own."""
-    from sandflow.scene import build, parse_scene
-    from sandflow.simulation import advance
+    from sandflow.scene import parse_scene
+    from sandflow.simulation import advance, build
 
     end = (0.6 if dim == 2 else 0.8) if end is None else end
     g, th = 9.81, math.radians(theta_deg)

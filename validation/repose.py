@@ -21,8 +21,7 @@ import math
 
 import numpy as np
 
-from sandflow.scene import build
-from sandflow.simulation import advance
+from sandflow.simulation import advance, build
 from sandflow.state import State
 
 from . import theory

@@ -111,8 +111,7 @@ def impact(ctx, ratio, drop, D, h, width, bed, creep=False, seed=0):
         params["seed"] = seed
 
     def fn():
-        from sandflow.scene import build
-        from sandflow.simulation import advance
+        from sandflow.simulation import advance, build
 
         sc, v_start = impact_scene(ratio, drop, D, h, width, bed, seed)
         model, state = build(sc)

@@ -21,8 +21,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, ".")
-from sandflow.scene import build  # noqa: E402
-from sandflow.simulation import advance  # noqa: E402
+from sandflow.simulation import advance, build  # noqa: E402
 from sandflow.state import State  # noqa: E402
 from validation.common import column_heights, scene  # noqa: E402
 

@@ -101,8 +101,7 @@ def summary(rec, h):
 
 def pile(t0=2.0, t1=2.5):
     from validation.common import scene
-    from sandflow.scene import build
-    from sandflow.simulation import advance
+    from sandflow.simulation import advance, build
     model, state = build(scene("repose_2d", ["material.alpha=0.5", "solver.flip_ratio=0.0",
                                              "particles.seed=0", *SET]))
     c0 = time.process_time()
@@ -146,8 +145,7 @@ def hydro():
     """validation/hydrostatics.py's measures at 0.5 s, and the floor load / weight over every
     step of 0.3-0.5 s (mean, min, max): 2D and 3D columns alpha = 0, 2D wide layer alpha = 0.5."""
     from validation.common import column_heights, scene
-    from sandflow.scene import build
-    from sandflow.simulation import advance
+    from sandflow.simulation import advance, build
     cases = [("hydrostatic_column_2d", [], "2D column alpha=0"),
              ("hydrostatic_column_3d", [], "3D column alpha=0"),
              ("hydrostatic_column_2d", ["material.alpha=0.5", "domain.size=[0.6, 0.2]",

@@ -3,8 +3,8 @@ env: DIM H D(cells) RATIO ALPHA TS TE BED(cells) SOLVER(json) DROP(m)"""
 import sys, time, json, os
 import numpy as np
 from sandflow.bodies import RigidBody
-from sandflow.scene import build, parse_scene
-from sandflow.simulation import advance
+from sandflow.scene import parse_scene
+from sandflow.simulation import advance, build
 E = os.environ.get
 dim = int(E("DIM", 3)); h = float(E("H", 0.025)); D = float(E("D", 6)); ratio = float(E("RATIO", 4))
 alpha = float(E("ALPHA", 0.5)); ts = float(E("TS", 0.3)); te = float(E("TE", 1.0))

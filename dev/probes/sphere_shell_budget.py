@@ -4,8 +4,8 @@ import os
 import numpy as np
 import sandflow.step as S
 from sandflow.bodies import RigidBody
-from sandflow.scene import build, parse_scene
-from sandflow.simulation import advance
+from sandflow.scene import parse_scene
+from sandflow.simulation import advance, build
 from sandflow.operators import divergence
 E = os.environ.get
 h = 0.025; D = float(E("D", 4)); ratio = float(E("RATIO", 4)); r = D * h / 2

@@ -9,6 +9,11 @@ from dataclasses import dataclass
 import numpy as np
 
 
+
+class CalibrationRangeError(ValueError):
+    """A request outside a measured calibration (``Material.alpha_for_pile_angle``); its message
+    names the scene key, and ``scene`` reports it as a ``SceneError``."""
+
 @dataclass(frozen=True)
 class Material:
     """Granular material.
@@ -99,8 +104,7 @@ class Material:
         alphas, curve = alphas[:top + 1], curve[:top + 1]
         angle = float(angle_deg)
         if not 0.0 <= angle <= curve[-1]:
-            from .scene import SceneError       # scene imports this module
-            raise SceneError(
+            raise CalibrationRangeError(
                 f"[material] friction_angle = {angle_deg:g}: sandflow piles reach at most "
                 f"{curve[-1]:.1f} deg in {dim}D with flip_ratio {flip_ratio:g} (measured "
                 f"calibration, docs/validation/README.md); give an angle in [0, {curve[-1]:.1f}] "

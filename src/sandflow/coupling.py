@@ -50,6 +50,7 @@ import numba as nb
 import numpy as np
 
 from .grid import Grid, SolidMask
+from .kernels import coupled_apply
 
 
 def _velocity_rows(r: np.ndarray, axis: int) -> np.ndarray:
@@ -84,44 +85,6 @@ def _scatter(out, idx, phi, rows, V):
         for j in range(rows.shape[1]):
             u += rows[k, j] * V[j]
         out[idx[k]] += phi[k] * u
-
-
-@nb.njit(cache=True)
-def _coupled_apply(v, out, cols, coefs, w, ptr, pos, phi, rows, minv, y, z):
-    """out += D_F^T (diag(w) + K) D_F v, fused: D_F (rows ``cols``, ``coefs``) is D restricted
-    to the faces F the bodies touch, w the face weight W^k - 1 on them, and
-    K = sum_b B_b minv_b B_b^T with body b's entries ptr[b]:ptr[b + 1] of (pos: position in F,
-    phi: fraction phi_s,f, rows: velocity row); minv already carries the factor rho h^d.
-    y, z: work arrays of len(F)."""
-    nf, k = cols.shape
-    for f in range(nf):
-        s = 0.0
-        for j in range(k):
-            s += coefs[f, j] * v[cols[f, j]]
-        y[f] = s
-        z[f] = w[f] * s
-    nd = rows.shape[1]
-    g = np.empty(nd)
-    dv = np.empty(nd)
-    for b in range(ptr.size - 1):
-        g[:] = 0.0
-        for t in range(ptr[b], ptr[b + 1]):
-            c = phi[t] * y[pos[t]]
-            for j in range(nd):
-                g[j] += c * rows[t, j]
-        for i in range(nd):
-            s = 0.0
-            for j in range(nd):
-                s += minv[b, i, j] * g[j]
-            dv[i] = s
-        for t in range(ptr[b], ptr[b + 1]):
-            u = 0.0
-            for j in range(nd):
-                u += rows[t, j] * dv[j]
-            z[pos[t]] += phi[t] * u
-    for f in range(nf):
-        for j in range(k):
-            out[cols[f, j]] += coefs[f, j] * z[f]
 
 
 class CoupledTerm:
@@ -254,7 +217,7 @@ class CoupledTerm:
         return inert
 
     def kernel_arrays(self) -> tuple:
-        """The arguments of ``_coupled_apply`` after (v, out), for compiled solvers that apply
+        """The arguments of ``kernels.coupled_apply`` after (v, out), for compiled solvers that apply
         the term inside their loop (``qp_kernels.mprgp_pressure``)."""
         return (self.cols, self.coefs, self.w, self.ptr, self.pos, self.phi, self.rows,
                 self.minv, self._y, self._z)
@@ -265,7 +228,7 @@ class CoupledTerm:
         ``support``; entries whose column is off it get coefficient 0 (and the position of the
         next unknown of the support, so that they add 0 to different entries: all at one
         position, each add waits for the previous one's store, +50% on the term's cost). With
-        v = 0 off the support (a QP's unknowns of bound 0), ``_coupled_apply`` on v_S then adds
+        v = 0 off the support (a QP's unknowns of bound 0), ``kernels.coupled_apply`` on v_S then adds
         (D^T E D v)_S to out_S: the dropped entries multiply zeros, and only the support's
         rows of the product are kept. The rows of F stay (the bodies' entries index them)."""
         support = np.asarray(support, dtype=np.int64)
@@ -280,7 +243,7 @@ class CoupledTerm:
 
     def apply_into(self, v: np.ndarray, out: np.ndarray) -> np.ndarray:
         """out += D^T E D v (v, out: packed, C-contiguous float64); returns out."""
-        _coupled_apply(v, out, *self.kernel_arrays())
+        coupled_apply(v, out, *self.kernel_arrays())
         return out
 
 

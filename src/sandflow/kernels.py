@@ -606,3 +606,46 @@ def box_to_cone_into(g, out, nx, ny, nz, interior):
                         out[5 * n + off:5 * n + off + size].reshape(sh),
                         _STEPS[pair][0], _STEPS[pair][1])
         off += size
+
+
+# --------------------------------------------------------------------------------------------
+# The rigid bodies' coupling term D^T E D of a QP (``coupling.CoupledTerm``), for the compiled
+# solvers of ``qp_kernels``.
+# --------------------------------------------------------------------------------------------
+
+@nb.njit(cache=True)
+def coupled_apply(v, out, cols, coefs, w, ptr, pos, phi, rows, minv, y, z):
+    """out += D_F^T (diag(w) + K) D_F v, fused: D_F (rows ``cols``, ``coefs``) is D restricted
+    to the faces F the bodies touch, w the face weight W^k - 1 on them, and
+    K = sum_b B_b minv_b B_b^T with body b's entries ptr[b]:ptr[b + 1] of (pos: position in F,
+    phi: fraction phi_s,f, rows: velocity row); minv already carries the factor rho h^d.
+    y, z: work arrays of len(F)."""
+    nf, k = cols.shape
+    for f in range(nf):
+        s = 0.0
+        for j in range(k):
+            s += coefs[f, j] * v[cols[f, j]]
+        y[f] = s
+        z[f] = w[f] * s
+    nd = rows.shape[1]
+    g = np.empty(nd)
+    dv = np.empty(nd)
+    for b in range(ptr.size - 1):
+        g[:] = 0.0
+        for t in range(ptr[b], ptr[b + 1]):
+            c = phi[t] * y[pos[t]]
+            for j in range(nd):
+                g[j] += c * rows[t, j]
+        for i in range(nd):
+            s = 0.0
+            for j in range(nd):
+                s += minv[b, i, j] * g[j]
+            dv[i] = s
+        for t in range(ptr[b], ptr[b + 1]):
+            u = 0.0
+            for j in range(nd):
+                u += rows[t, j] * dv[j]
+            z[pos[t]] += phi[t] * u
+    for f in range(nf):
+        for j in range(k):
+            out[cols[f, j]] += coefs[f, j] * z[f]

@@ -18,8 +18,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .coupling import _coupled_apply
-from .kernels import (box_to_cone_into, cone_to_box_into, csr_normal_apply_into,
+from .kernels import (box_to_cone_into, cone_to_box_into, coupled_apply, csr_normal_apply_into,
                       friction_apply_2d, friction_apply_2d_into, friction_apply_3d,
                       friction_apply_3d_into, pressure_apply_flat)
 
@@ -328,7 +327,7 @@ def _friction_operator(x, out, indptr, indices, data, shape, c0, c1, c2, cone, i
     vector of all unknowns, 0 off var); with ``cone`` the stencil is the cone yield set's
     (``cone_apply_into`` with the edges' ``interior`` flags and its scratch ``work``, into
     ``out``, or with var into ``afull``, a scratch of all unknowns); when ``coupled``, plus the
-    bodies' term D^T E D (``coupling._coupled_apply`` with the arrays ``cp`` of a
+    bodies' term D^T E D (``kernels.coupled_apply`` with the arrays ``cp`` of a
     ``CoupledTerm``, indexed like x). Returns the array holding A x."""
     if indptr.size > 0:
         csr_normal_apply_into(indptr, indices, data, x, out)
@@ -347,7 +346,7 @@ def _friction_operator(x, out, indptr, indices, data, shape, c0, c1, c2, cone, i
     else:
         out = friction_apply_flat(x, shape, c0, c1, c2)
     if coupled:
-        _coupled_apply(x, out, cp[0], cp[1], cp[2], cp[3], cp[4], cp[5], cp[6], cp[7], cp[8],
+        coupled_apply(x, out, cp[0], cp[1], cp[2], cp[3], cp[4], cp[5], cp[6], cp[7], cp[8],
                        cp[9])
     return out
 
@@ -471,7 +470,7 @@ def apgd_stencil(shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, tol
 
 @nb.njit(cache=True)
 def _apply_compact(v, var, full, shape, c0, c1, c2, walls, coupled, cp):
-    """A1 (plus, when ``coupled``, the bodies' term D^T E D: ``coupling._coupled_apply`` with
+    """A1 (plus, when ``coupled``, the bodies' term D^T E D: ``kernels.coupled_apply`` with
     the arrays ``cp`` of a ``CoupledTerm``) restricted to the entries ``var`` (the others fixed
     at 0): full[var] = v, then (A full)[var]; ``full`` is a scratch vector of the whole
     layout, 0 outside var."""
@@ -479,7 +478,7 @@ def _apply_compact(v, var, full, shape, c0, c1, c2, walls, coupled, cp):
         full[var[k]] = v[k]
     out = pressure_apply_flat(full, shape, c0, c1, c2, walls)
     if coupled:
-        _coupled_apply(full, out, cp[0], cp[1], cp[2], cp[3], cp[4], cp[5], cp[6], cp[7], cp[8],
+        coupled_apply(full, out, cp[0], cp[1], cp[2], cp[3], cp[4], cp[5], cp[6], cp[7], cp[8],
                        cp[9])
     res = np.empty(var.size)
     for k in range(var.size):

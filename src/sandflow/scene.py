@@ -1,4 +1,5 @@
-"""Scene files (TOML): validation and construction of the model and initial state.
+"""Scene files (TOML): validation into a ``Scene`` (the model and initial state are built from it
+by ``simulation.build``; parsing imports no solver module and not Numba).
 
 The format is documented key by key in docs/scene-format.md (schema version 1). Every error is a
 ``SceneError`` with a one-line message naming the key, the value and what is allowed.
@@ -16,11 +17,7 @@ import numpy as np
 
 from .bodies import RigidBody
 from .colliders import BoxCollider, MovingCollider
-from .config import FLIP_BLENDS, Material, SolverSettings
-from .grid import Grid
-from .particles import particle_mass, seed_box, seed_sphere
-from .state import State
-from .step import Model
+from .config import FLIP_BLENDS, CalibrationRangeError, Material, SolverSettings
 
 SCHEMA_VERSION = 1
 MAX_CELLS = 50_000_000
@@ -175,7 +172,10 @@ def parse_scene(data: dict) -> Scene:
             alpha = Material.alpha_for_friction_angle(angle)
         else:
             angle = _number("material", "friction_angle", mat["friction_angle"], low=0, high=80)
-            alpha = Material.alpha_for_pile_angle(angle, settings.flip_ratio, dim=dim)
+            try:
+                alpha = Material.alpha_for_pile_angle(angle, settings.flip_ratio, dim=dim)
+            except CalibrationRangeError as exc:
+                raise SceneError(str(exc)) from None
     else:
         alpha = float(_number("material", "alpha", mat.get("alpha", 0.5), low=0, high=5))
     wall = mat.get("wall_friction")
@@ -567,41 +567,3 @@ def apply_overrides(data: dict, overrides) -> dict:
             else:
                 raise SceneError(f"--set {key}: {where} = {node!r} is a value, not a table")
     return data
-
-
-# ---------------------------------------------------------------------------- building
-
-def build(scene: Scene) -> tuple[Model, State]:
-    """The model and the initial state of a scene (deterministic for a given seed)."""
-    h = scene.cell_size
-    grid = Grid(tuple(round(c / h) for c in scene.size), h)
-    static = tuple(c for c in scene.colliders if isinstance(c, BoxCollider))
-    movers = tuple(c for c in scene.colliders if isinstance(c, MovingCollider))
-    model = Model(grid=grid, material=scene.material, settings=scene.settings,
-                  gravity=scene.gravity, colliders=static, movers=movers)
-    rng = np.random.default_rng(scene.seed)
-    xs, vs = [], []
-    for block in scene.sand:
-        if block["shape"] == "box":
-            pts = seed_box(block["min"], block["max"], h, scene.per_cell, scene.jitter, rng)
-        else:
-            pts = seed_sphere(block["center"], block["radius"], h, scene.per_cell, scene.jitter, rng)
-        xs.append(pts)
-        vs.append(np.broadcast_to(np.asarray(block["velocity"]), pts.shape))
-    x = np.concatenate(xs)
-    v = np.concatenate(vs).astype(float)
-    # drop particles seeded inside colliders
-    keep = np.ones(len(x), bool)
-    for col in model.colliders:
-        keep &= col.snapped(grid).signed_distance(x) >= 0
-    x, v = x[keep], v[keep]
-    if len(x) == 0:
-        raise SceneError("[[sand]]: the sand blocks contain no particles at this cell_size")
-    bodies = [b.copy() for b in scene.bodies]
-    for body in bodies + model.kinematic_bodies(0.0, 0.0):   # nor inside a body
-        keep = body.signed_distance(x) >= 0
-        x, v = x[keep], v[keep]
-    if len(x) == 0:
-        raise SceneError("[[sand]]: the sand blocks contain no particles outside the bodies")
-    m = np.full(len(x), particle_mass(scene.material.density, h, grid.dim, scene.per_cell))
-    return model, State(x=np.ascontiguousarray(x), v=np.ascontiguousarray(v), m=m, bodies=bodies)

@@ -21,11 +21,51 @@ from . import __version__
 from .checkpoint import CHECKPOINT_NAME, CheckpointError, load_checkpoint, save_checkpoint
 from .export import PLY_DIR, PVD_NAME, VTK_DIR, write_exports, write_pvd
 from .output import atomic_write_bytes, write_frame, write_json
-from .scene import Scene, build
+from .colliders import BoxCollider, MovingCollider
+from .grid import Grid
+from .particles import particle_mass, seed_box, seed_sphere
+from .scene import Scene, SceneError
 from .step import Model, State, StepStats, step, time_step
 
 LOG_NAME = "log.jsonl"
 SUMMARY_NAME = "summary.json"
+
+
+
+def build(scene: Scene) -> tuple[Model, State]:
+    """The model and the initial state of a scene (deterministic for a given seed)."""
+    h = scene.cell_size
+    grid = Grid(tuple(round(c / h) for c in scene.size), h)
+    static = tuple(c for c in scene.colliders if isinstance(c, BoxCollider))
+    movers = tuple(c for c in scene.colliders if isinstance(c, MovingCollider))
+    model = Model(grid=grid, material=scene.material, settings=scene.settings,
+                  gravity=scene.gravity, colliders=static, movers=movers)
+    rng = np.random.default_rng(scene.seed)
+    xs, vs = [], []
+    for block in scene.sand:
+        if block["shape"] == "box":
+            pts = seed_box(block["min"], block["max"], h, scene.per_cell, scene.jitter, rng)
+        else:
+            pts = seed_sphere(block["center"], block["radius"], h, scene.per_cell, scene.jitter, rng)
+        xs.append(pts)
+        vs.append(np.broadcast_to(np.asarray(block["velocity"]), pts.shape))
+    x = np.concatenate(xs)
+    v = np.concatenate(vs).astype(float)
+    # drop particles seeded inside colliders
+    keep = np.ones(len(x), bool)
+    for col in model.colliders:
+        keep &= col.snapped(grid).signed_distance(x) >= 0
+    x, v = x[keep], v[keep]
+    if len(x) == 0:
+        raise SceneError("[[sand]]: the sand blocks contain no particles at this cell_size")
+    bodies = [b.copy() for b in scene.bodies]
+    for body in bodies + model.kinematic_bodies(0.0, 0.0):   # nor inside a body
+        keep = body.signed_distance(x) >= 0
+        x, v = x[keep], v[keep]
+    if len(x) == 0:
+        raise SceneError("[[sand]]: the sand blocks contain no particles outside the bodies")
+    m = np.full(len(x), particle_mass(scene.material.density, h, grid.dim, scene.per_cell))
+    return model, State(x=np.ascontiguousarray(x), v=np.ascontiguousarray(v), m=m, bodies=bodies)
 
 
 class SimulationError(RuntimeError):

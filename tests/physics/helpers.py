@@ -1,8 +1,9 @@
 """Small scenes and run helpers for the physical-invariant tests."""
 import numpy as np
 
-from sandflow.scene import build, parse_scene
-from sandflow.simulation import advance
+from sandflow.scene import parse_scene
+
+from sandflow.simulation import advance, build
 from sandflow.step import particles_to_grid
 
 

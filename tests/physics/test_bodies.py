@@ -176,7 +176,8 @@ def test_moving_blade_pushes_sand_ahead_and_none_passes_through():
     no faster than 2.5 times the blade (measured: at most 1.9 times), no particle is ever
     inside the blade or behind it, and the blade keeps exactly to its path (the sand cannot
     push it back)."""
-    from sandflow.scene import build, parse_scene
+    from sandflow.scene import parse_scene
+    from sandflow.simulation import build
     bed, v = 0.06, 0.4
     data = {"domain": {"size": [0.4, 0.2], "cell_size": H}, "time": {"end": 0.5},
             "material": {"alpha": 0.5},
@@ -209,7 +210,8 @@ def test_moving_blade_pushes_sand_ahead_and_none_passes_through():
 def _impact():
     """No gravity, far from the walls: a disc as dense as the sand at 1 m/s, aimed at a sand
     blob of 4 times its mass."""
-    from sandflow.scene import build, parse_scene
+    from sandflow.scene import parse_scene
+    from sandflow.simulation import build
     data = {"domain": {"size": [0.8, 0.5], "cell_size": H, "gravity": [0.0, 0.0]},
             "time": {"end": 1.0}, "material": {"alpha": 0.5},
             "sand": [{"shape": "sphere", "center": [0.4, 0.25], "radius": 0.06}]}
@@ -415,7 +417,8 @@ def test_a_tilted_box_dropped_on_a_static_collider_lands_flat_on_it():
     contact (9108726) it was 0.16 cell inside it at 0.4 s, tilted by 0.034 rad (0.54 cell at
     the impact; an 8x dense one 0.30 cell at the impact, 0.004 cell at 0.4 s)."""
     from sandflow.bodies import wall_contacts
-    from sandflow.scene import build, parse_scene
+    from sandflow.scene import parse_scene
+    from sandflow.simulation import build
     data = {"domain": {"size": [0.3, 0.3], "cell_size": H},
             "material": {"alpha": 0.5, "wall_friction": 0.5},
             "time": {"end": 1.0}, "sand": [{"shape": "box", "min": [0, 0], "max": [0.02, 0.02]}],
@@ -508,7 +511,8 @@ def test_a_dense_box_sliding_on_a_static_collider_stops_after_the_coulomb_distan
     on the wall edges under it are not fixed as inert (``CoupledTerm._inert``): their curvature
     is the heavy body's alone (the sand's share W^2 ~ 0), and fixed to 0 they let it slide
     44 mm in 0.2 s, still at 0.17 m/s (a 4x dense one stopped in 8.3 mm)."""
-    from sandflow.scene import build, parse_scene
+    from sandflow.scene import parse_scene
+    from sandflow.simulation import build
     data = {"domain": {"size": [0.3, 0.3], "cell_size": H},
             "material": {"alpha": 0.5, "wall_friction": 0.5},
             "time": {"end": 1.0}, "sand": [{"shape": "box", "min": [0, 0], "max": [0.02, 0.02]}],

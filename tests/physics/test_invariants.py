@@ -86,7 +86,8 @@ def test_hydrostatic_pressure_in_column_at_rest():
 
 def test_static_collider_holds_sand():
     """Sand dropped on a box collider: no particle enters it and some sand rests on its top."""
-    from sandflow.scene import build, parse_scene
+    from sandflow.scene import parse_scene
+    from sandflow.simulation import build
     data = {"domain": {"size": [0.4, 0.3], "cell_size": 0.02}, "time": {"end": 1.0},
             "material": {"alpha": 0.7},
             "sand": [{"shape": "box", "min": [0.14, 0.16], "max": [0.26, 0.26]}],
@@ -131,7 +132,8 @@ def test_collapse_throws_no_grains_up_at_frame_boundaries():
     ms after 2.15 ms ones) turned the friction residual into a velocity error of ~0.2 m/s:
     grains were thrown 5 cm up at t = 0.2 s (0.296 -> 0.344 m) before ``time_step`` made the
     last two steps before a boundary equal. Measured now: it only falls (0.392 ... 0.251 m)."""
-    from sandflow.scene import build, load_scene
+    from sandflow.scene import load_scene
+    from sandflow.simulation import build
     from sandflow.step import step, time_step
     model, state = build(load_scene("scenes/collapse_2d.toml"))
     h = model.grid.cell_size

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from sandflow.config import Material
-from sandflow.scene import build, parse_scene
+from sandflow.scene import parse_scene
+from sandflow.simulation import build
 
 from .helpers import column_heights, make, run_to
 

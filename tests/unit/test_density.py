@@ -60,7 +60,8 @@ def _packed_blob(solver=None, gravity=(0.0, -9.81), factor=1.15, jitter=0.25):
     the middle of the bottom packed 15% over (particle masses x 1.15: phi up to 1.21 with the
     seeding's jitter), as advection leaves a column's impact zone; the rest of the block at
     phi about 1 (up to 1.05 from the jitter) with room only at its edges."""
-    from sandflow.scene import build, parse_scene
+    from sandflow.scene import parse_scene
+    from sandflow.simulation import build
     data = {"domain": {"size": [0.48, 0.32], "cell_size": 0.02, "gravity": list(gravity)},
             "material": {"alpha": 0.5}, "time": {"end": 1.0}, "particles": {"jitter": jitter},
             "sand": [{"shape": "box", "min": [0.12, 0.0], "max": [0.36, 0.12]}],

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from sandflow.config import SolverSettings
-from sandflow.scene import build, parse_scene
+from sandflow.scene import parse_scene
+from sandflow.simulation import build
 from sandflow.step import step
 
 SCENE = """

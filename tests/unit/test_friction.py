@@ -173,7 +173,8 @@ def _captured_coupled_qps(d, yield_set="box"):
     box or the cone (``friction_cone``) yield set."""
     from sandflow.bodies import RigidBody
     from sandflow.friction import FrictionProblem
-    from sandflow.scene import build, parse_scene
+    from sandflow.scene import parse_scene
+    from sandflow.simulation import build
     from sandflow.step import step, time_step
     h, r = 0.01, 0.025
     size = (0.16, 0.1) if d == 2 else (0.1, 0.1, 0.1)
@@ -262,7 +263,7 @@ def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, yie
     rounding (same iterations, solution, residual and fluxes), on the QPs of a scene with a
     body in sand."""
     import sandflow.friction as friction
-    from sandflow.coupling import _coupled_apply
+    from sandflow.kernels import coupled_apply
     calls = [c for c in _captured_coupled_qps(d, yield_set) if c[3].any()]    # (as it runs)
     assert len(calls) >= 4
     monkeypatch.setattr(friction, "SUPPORT_FRACTION_MAX", {2: 1.0, 3: 1.0})   # always on it
@@ -289,7 +290,7 @@ def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, yie
         v[support] = rng.standard_normal(support.size)
         ref = term.apply_into(v, np.zeros(m.size))[support]
         out = np.zeros(support.size)
-        _coupled_apply(v[support], out, *term.restricted(support))
+        coupled_apply(v[support], out, *term.restricted(support))
         assert np.abs(ref).max() > 0
         assert np.allclose(out, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
 

@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from sandflow.cli import main
-from sandflow.config import PILE_ANGLE_TABLE, PILE_ANGLE_TABLE_3D, Material, SolverSettings
-from sandflow.scene import SceneError, build, load_scene, parse_scene
+from sandflow.config import (PILE_ANGLE_TABLE, PILE_ANGLE_TABLE_3D, CalibrationRangeError, Material,
+                             SolverSettings)
+from sandflow.scene import SceneError, load_scene, parse_scene
+from sandflow.simulation import build
 
 BASE = """
 [domain]
@@ -405,10 +407,12 @@ def test_unreachable_3d_angle_names_the_key_and_the_3d_limit():
         msg = str(err.value)
         assert "[material] friction_angle" in msg and "3D" in msg and f"{top:.1f} deg" in msg
         assert len(msg.splitlines()) == 1
-    # the 2D message names the 2D limit
+    # the 2D message names the 2D limit; the calibration itself raises a plain ValueError
+    # (config does not know the scene format's SceneError; scene rewords it)
     top2 = PILE_ANGLE_TABLE[0.0][-1][1]
-    with pytest.raises(SceneError, match=rf"at most {top2:.1f} deg in 2D"):
+    with pytest.raises(CalibrationRangeError, match=rf"at most {top2:.1f} deg in 2D") as err:
         Material.alpha_for_pile_angle(top2 + 0.5, 0.0)
+    assert not isinstance(err.value, SceneError)
 
 
 BOX_BODY = BASE + """
