@@ -64,7 +64,8 @@ class Material:
 
         Measured on 2D released piles (validation/scenes/repose_2d.toml: a 0.4 m x 0.15 m block,
         h = 0.01 m, 2 x 2 particles per cell, jitter seeds 0-2, default solver settings otherwise,
-        commit e06fa5c): the mean flank slope once the pile has settled, or 3 s after the release
+        commit d518948: the converged density correction, density_passes = 4 with relaxation):
+        the mean flank slope once the pile has settled, or 3 s after the release
         where it has not (flip_ratio >= 0.8 piles keep relaxing: about 1-3 deg steeper at 1 s,
         several deg flatter by 6 s). ``PILE_ANGLE_TABLE`` holds the means per flip_ratio; the
         inverse is linear in alpha between its nodes and linear in flip_ratio between the rows
@@ -77,8 +78,8 @@ class Material:
         the implemented box |s_ij| <= alpha p gives tan(angle) = alpha / (1 - alpha) for a static
         slope, but flowing sand stops much flatter (piles come out near tan(angle) = alpha and
         level off at 24-31 deg however large alpha is; see docs/method.md, limitations). Angles
-        above the table's last entry (2D: 28.3 deg with the default flip_ratio 0.95, 29.5 deg
-        with PIC; 3D: 27.8 and 29.4 deg) cannot be reached and raise a SceneError
+        above the table's last entry (2D: 30.2 deg with the default flip_ratio 0.95, 30.7 deg
+        with PIC; 3D: 28.7 and 29.7 deg) cannot be reached and raise a SceneError
         naming the key and the limit of that dimension.
         """
         if flip_ratio is None:
@@ -110,21 +111,23 @@ class Material:
 
 PILE_ANGLE_TABLE = {
     # flip_ratio: (alpha, mean pile angle [deg]) nodes, from validation/friction_angle.py at
-    # commit e06fa5c (friction_tol 1e-4, and no sliver steps before frame boundaries: with them
-    # piles came out up to 6 deg flatter and scattered 5x more between seeds), 3 jitter seeds per
-    # alpha in (0.2, 0.3, 0.4, 0.45, 0.5, 0.6); FLIP 0.95 pools 0.5 and 0.6 (0.55). Seed ranges
-    # [deg] below.
-    0.0: ((0.0, 0.0), (0.2, 8.61), (0.3, 17.26), (0.4, 25.11), (0.45, 27.39), (0.5, 29.31),
-          (0.6, 29.49)),
-    # 8.6-8.7, 17.2-17.3, 24.8-25.4, 27.3-27.5, 29.0-29.5, 29.4-29.5
-    0.5: ((0.0, 0.0), (0.2, 7.71), (0.3, 16.07), (0.4, 23.84), (0.45, 26.52), (0.5, 28.57),
-          (0.6, 28.87)),
-    # 7.7-7.7, 16.0-16.2, 23.7-24.0, 26.4-26.8, 28.2-28.8, 28.3-29.5
-    0.8: ((0.0, 0.0), (0.2, 6.65), (0.3, 14.95), (0.4, 23.97), (0.45, 26.39), (0.5, 28.05),
-          (0.6, 28.06)),
-    # 6.6-6.7, 14.9-15.0, 23.2-24.5, 25.9-26.8, 27.9-28.2, 27.6-28.4
-    0.95: ((0.0, 0.0), (0.2, 5.94), (0.3, 14.19), (0.4, 23.72), (0.45, 26.46), (0.55, 28.28)),
-    # 5.9-5.9, 14.1-14.4, 23.5-24.1, 26.3-26.7, 28.4-28.5, 27.9-28.3
+    # commit d518948 (the converged density correction: density_passes = 4, relaxation 2; box
+    # yield set; `python -m validation.run_all --only friction_angle`), 3 jitter seeds per alpha
+    # in (0.2, 0.3, 0.4, 0.45, 0.5, 0.6), built by friction_angle.table_from; FLIP 0.8 pools 0.5
+    # and 0.6 (0.55). Seed ranges [deg] below. The table measured at e06fa5c (single-pass
+    # density correction) was up to 2.3 deg flatter (FLIP 0.8 at alpha 0.6: 28.06 against 30.39
+    # here; FLIP 0.95 at alpha 0.4: 23.72 against 25.79).
+    0.0: ((0.0, 0.0), (0.2, 8.49), (0.3, 18.65), (0.4, 25.46), (0.45, 28.48), (0.5, 30.44),
+          (0.6, 30.69)),
+    # 8.4-8.5, 18.6-18.7, 25.4-25.5, 28.3-28.7, 30.4-30.5, 30.6-30.8
+    0.5: ((0.0, 0.0), (0.2, 7.62), (0.3, 17.66), (0.4, 25.08), (0.45, 28.14), (0.5, 29.61),
+          (0.6, 30.82)),
+    # 7.6-7.6, 17.6-17.7, 25.0-25.1, 28.1-28.3, 29.5-29.7, 30.7-30.9
+    0.8: ((0.0, 0.0), (0.2, 6.61), (0.3, 16.34), (0.4, 25.71), (0.45, 28.13), (0.55, 30.39)),
+    # 6.6-6.7, 16.2-16.5, 25.0-26.2, 27.9-28.5, 30.4-30.6, 30.1-30.5
+    0.95: ((0.0, 0.0), (0.2, 5.56), (0.3, 14.58), (0.4, 25.79), (0.45, 28.52), (0.5, 29.97),
+           (0.6, 30.17)),
+    # 5.5-5.6, 14.5-14.7, 25.7-25.8, 28.4-28.7, 29.8-30.1, 29.9-30.5
 }
 """Measured 2D pile angle vs alpha per flip_ratio (see ``Material.alpha_for_pile_angle``). Above
 alpha = 0.6 the angle barely rises (commit 6a7d848, PIC: 29.0 / 30.7 / 30.6 deg at alpha = 0.7 /
@@ -133,18 +136,20 @@ alpha = 0.6 the angle barely rises (commit 6a7d848, PIC: 29.0 / 30.7 / 30.6 deg 
 
 PILE_ANGLE_TABLE_3D = {
     # flip_ratio: (alpha, mean 3D pile angle [deg]) nodes, from validation/friction_angle.py (3D
-    # part) at commit e06fa5c (friction_tol 1e-4, no sliver steps before frame boundaries; see
-    # PILE_ANGLE_TABLE): jitter seeds 0-2 per alpha in (0.2, 0.25, 0.3, 0.4, 0.5, 0.6); the
-    # angle of a run is the mean of its slopes along the grid axes and along the diagonals.
-    # alpha = 0.2 is measured on a 1.2 m floor (PIC) or a 1.6 m one (FLIP), FLIP 0.25 on a
-    # 1.2 m one: on the 0.8 m floor their deposit reaches the walls
-    # (friction_angle.wall_confined). PIC pools 0.5 and 0.6 (0.55). 0.25 was added after the
-    # check of friction_angle = 15 with PIC between 0.2 and 0.3 gave 17.9 deg (alpha 0.2805).
-    0.0: ((0.0, 0.0), (0.2, 10.53), (0.25, 15.4), (0.3, 19.63), (0.4, 27.02), (0.55, 29.43)),
-    # seed ranges [deg]: 10.5-10.6, 15.4-15.4, 19.6-19.6, 27.0-27.1, 29.7-29.8, 29.0-29.3
-    0.95: ((0.0, 0.0), (0.2, 7.08), (0.25, 10.37), (0.3, 14.01), (0.4, 20.9), (0.5, 25.83),
-           (0.6, 27.8)),
-    # 7.0-7.2, 10.3-10.4, 13.8-14.1, 20.9-20.9, 25.7-25.9, 27.5-28.2
+    # part) at commit d518948 (the converged density correction; see PILE_ANGLE_TABLE; same
+    # command): jitter seeds 0-2 per alpha in (0.2, 0.25, 0.3, 0.4, 0.5, 0.6); the angle of a
+    # run is the mean of its slopes along the grid axes and along the diagonals. alpha = 0.2 is
+    # measured on a 1.2 m floor (PIC and FLIP), FLIP 0.25 on a 1.2 m one too: on the 0.8 m floor
+    # their deposit reaches the walls (friction_angle.wall_confined). No node is pooled (at
+    # e06fa5c PIC pooled 0.5 and 0.6); that table differed from this one by at most 1.2 deg (FLIP
+    # 0.95 at alpha 0.4: 20.9 against 22.06 here). 0.25 was added after the check of
+    # friction_angle = 15 with PIC between 0.2 and 0.3 gave 17.9 deg (alpha 0.2805).
+    0.0: ((0.0, 0.0), (0.2, 10.83), (0.25, 15.71), (0.3, 19.78), (0.4, 26.95), (0.5, 29.05),
+          (0.6, 29.72)),
+    # seed ranges [deg]: 10.8-10.9, 15.7-15.8, 19.7-19.8, 26.9-27.1, 28.9-29.2, 29.6-29.8
+    0.95: ((0.0, 0.0), (0.2, 6.79), (0.25, 10.69), (0.3, 14.46), (0.4, 22.06), (0.5, 26.87),
+           (0.6, 28.65)),
+    # 6.7-6.8, 10.7-10.7, 14.4-14.5, 22.0-22.1, 26.7-27.0, 28.5-28.8
 }
 """Measured 3D pile angle vs alpha per flip_ratio (see ``Material.alpha_for_pile_angle``, which
 uses it for ``dim = 3``). Released 3D piles: validation/scenes/repose_3d.toml, a 0.32 m x 0.32 m
