@@ -72,7 +72,7 @@ def run(ctx):
     mp = [_stats(res_h[(h, 0.0)], "runout")[0] for h in hs]
     md = [_stats(res_h[(h, 0.95)], "runout")[0] for h in hs]
     ctx.summary.append(
-        "**Convergence (collapse a = 2):** runout for L0/h = " + " / ".join(f"{L0 / h:.0f}" for h in hs)
+        "**Convergence (collapse a = 2, the default cone):** runout for L0/h = " + " / ".join(f"{L0 / h:.0f}" for h in hs)
         + ": PIC " + " / ".join(f"{v:.2f}" for v in mp) + ", default " + " / ".join(f"{v:.2f}" for v in md)
         + f" (Lube {float(col.lube_runout(A)):.2f}); not converged"
         + (f", and one run's runout moves by up to {max(spread):.0%} of the mean with the jitter seed."
@@ -139,7 +139,8 @@ def _fmt_stats(runs, key):
 def _section(res_h, res_flip, res_ppc, hs, flips, seeds):
     L = ["## Convergence (collapse a = 2)\n",
          f"Analysis `validation/convergence.py` on `validation/scenes/lube2005_collapse_2d.toml` "
-         f"with L0 = {L0} m, a = 2, alpha = 0.5; each setting run with jitter seeds "
+         f"with L0 = {L0} m, a = 2, alpha = 0.5, the default yield set (the cone) and default "
+         f"solver settings otherwise; each setting run with jitter seeds "
          f"{list(seeds)} (FLIP 0.8 at L0/h = 20: seed 0 only); mean (min - max). Lube et al.: "
          f"(L-L0)/L0 = {float(col.lube_runout(A)):.2f}.\n",
          "![convergence](convergence.png)\n",
@@ -179,13 +180,16 @@ def _findings(res_h, res_flip, res_ppc, hs, flips):
                  + f" (Lube {ref:.2f}); seed ranges " + ", ".join(f"{s[1]:.2f}-{s[2]:.2f}" for s in st) + ".")
     mp = [_stats(res_h[(h, 0.0)], "runout")[0] for h in hs]
     md = [_stats(res_h[(h, 0.95)], "runout")[0] for h in hs]
+    walls = [rec["wall"] for (h, f), runs in res_h.items() if h == hs[-1] for r in runs
+             for rec in r.get("_runs", [])]
+    slowest = f"up to {max(walls):.0f} s" if walls else "the longest of these runs"
     F.append(f"- **Not converged.** Under refinement the PIC runout {trend(mp)} and the default one "
              f"{trend(md)}; at the finest grid (L0/h = {L0 / hs[-1]:.0f}) the two still differ by "
              f"{md[-1] / mp[-1] - 1:.0%} and the PIC value changed by {mp[-1] / mp[-2] - 1:+.0%} from "
-             "the previous grid. A runout known to 10% needs finer grids than the suite can afford (a "
-             f"run at L0/h = {L0 / hs[-1]:.0f} takes up to a minute and a half here, the next level "
-             "about ten times that), or the answer depends on h in a way refinement does not remove; "
-             "these runs cannot tell which.")
+             "the previous grid. A runout known to 10% needs finer grids than these (a run at "
+             f"L0/h = {L0 / hs[-1]:.0f} takes {slowest} of stepping here, each halving of h about "
+             "eight times that: 4x the cells, 2x the steps), or the answer depends on h in a way "
+             "refinement does not remove; these runs cannot tell which.")
     st = [(f, _stats(res_flip[f], "runout")) for f in flips]
     F.append("- **FLIP ratio** (L0/h = 10): " + ", ".join(f"{f}: {s[0]:.2f} ({s[1]:.2f}-{s[2]:.2f})"
              for f, s in st)
@@ -198,15 +202,19 @@ def _findings(res_h, res_flip, res_ppc, hs, flips):
         f"{p * p}: {_stats(res_ppc[p], 'runout')[0]:.2f} ({_stats(res_ppc[p], 'runout')[1]:.2f}-"
         f"{_stats(res_ppc[p], 'runout')[2]:.2f})" for p in ps) + f"; the runout {trend(mpp)} with "
         "the particle count, and the differences are of the size of the seed spread.")
-    F.append("- The brief for this issue quoted, for L0 = 0.2 m, h = 0.01 m (99.9% quantile), 1.9 with "
-             "PIC, 2.8 with 0.8 and 3.0 with 0.95. With the present code and three seeds the same "
-             "quantity is " + ", ".join(f"{f}: {_stats(res_h[(0.01, f)], 'runout_q999')[0]:.2f} "
-                                         f"({_stats(res_h[(0.01, f)], 'runout_q999')[1]:.2f}-"
-                                         f"{_stats(res_h[(0.01, f)], 'runout_q999')[2]:.2f})"
-                                         for f in (0.0, 0.8, 0.95) if (0.01, f) in res_h)
-             + ". The earlier numbers are lower than these. They came from scenes/collapse_2d.toml, "
-             "whose 1.0 m wide domain caps (x - L0)/L0 at 4 (grains pile up against the far wall) "
-             "and which ends at 1 s; these runs use a domain sized for the runout and go on to "
-             "10 sqrt(H0/g) = 2 s. The deposit front is the robust measure; the quantile mostly "
-             "measures how far single grains are thrown.")
+    brief = {0.0: 1.9, 0.8: 2.8, 0.95: 3.0}
+    now = {f: _stats(res_h[(0.01, f)], "runout_q999") for f in brief if (0.01, f) in res_h}
+    if now:
+        above = [now[f][0] > brief[f] for f in now]
+        how = ("lower than" if all(above) else "higher than" if not any(above) else
+               "on both sides of")
+        F.append("- The brief for this issue quoted, for L0 = 0.2 m, h = 0.01 m (99.9% quantile), "
+                 "1.9 with PIC, 2.8 with 0.8 and 3.0 with 0.95 (the box yield set and older code). "
+                 "With the present code and three seeds the same quantity is "
+                 + ", ".join(f"{f}: {m:.2f} ({lo:.2f}-{hi:.2f})" for f, (m, lo, hi) in now.items())
+                 + f"; the earlier numbers are {how} these. They came from "
+                 "scenes/collapse_2d.toml, whose 1.0 m wide domain caps (x - L0)/L0 at 4 (grains "
+                 "pile up against the far wall) and which ends at 1 s; these runs use a domain "
+                 "sized for the runout and go on to 10 sqrt(H0/g) = 2 s. The deposit front is the "
+                 "robust measure; the quantile mostly measures how far single grains are thrown.")
     return "\n".join(F) + "\n"

@@ -73,7 +73,10 @@ class Context:
         (same scene, same settings, same code of the case) with the same simulator code
         (``simulator_fingerprint``: the src/ tree), instead of running it again; a measurement
         made with other code is made again (reusing one from another src/ once mixed
-        measurements of different commits into one report)."""
+        measurements of different commits into one report).
+    case_now: the case run_all is running; its measurements' commits and run records are
+        counted under it even where it measures through another case's function (friction_angle
+        runs repose.release), so the report names the code each case was measured with."""
 
     quick: bool = False
     reuse: bool = False
@@ -87,6 +90,7 @@ class Context:
     case_wall: dict = field(default_factory=dict)
     log_lines: list = field(default_factory=list)
     commits: dict = field(default_factory=dict)     # case -> {commit: number of measurements}
+    case_now: str | None = None                     # set by run_all for each case it runs
 
     def log(self, msg: str) -> None:
         line = f"[{time.strftime('%H:%M:%S')}] {msg}"
@@ -122,9 +126,10 @@ class Context:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(json.dumps(data, default=json_default))
             self.log(f"{case}: {label}: {data['_wall_total']:.1f} s")
+        owner = self.case_now or case
         for rec in data.get("_runs", []):
-            self.runs.append(RunRecord(**rec))
-        made = self.commits.setdefault(case, {})
+            self.runs.append(RunRecord(**dict(rec, case=owner)))
+        made = self.commits.setdefault(owner, {})
         commit = data.get("_commit", "unrecorded")
         made[commit] = made.get(commit, 0) + 1
         return data

@@ -53,6 +53,7 @@ def main(argv=None) -> int:
         ctx.log(f"== {name}")
         t0 = time.perf_counter()
         n_summary = len(ctx.summary)
+        ctx.case_now = name
         try:
             CASES[name].run(ctx)
         except Exception:          # a broken case is reported, the others still run
