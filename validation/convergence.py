@@ -212,9 +212,10 @@ def _findings(res_h, res_flip, res_ppc, hs, flips):
                  "1.9 with PIC, 2.8 with 0.8 and 3.0 with 0.95 (the box yield set and older code). "
                  "With the present code and three seeds the same quantity is "
                  + ", ".join(f"{f}: {m:.2f} ({lo:.2f}-{hi:.2f})" for f, (m, lo, hi) in now.items())
-                 + f"; the earlier numbers are {how} these. They came from "
-                 "scenes/collapse_2d.toml, whose 1.0 m wide domain caps (x - L0)/L0 at 4 (grains "
-                 "pile up against the far wall) and which ends at 1 s; these runs use a domain "
-                 "sized for the runout and go on to 10 sqrt(H0/g) = 2 s. The deposit front is the "
-                 "robust measure; the quantile mostly measures how far single grains are thrown.")
+                 + f"; the earlier numbers are {how} these. They came from another set-up as "
+                 "well: scenes/collapse_2d.toml, whose 1.0 m wide domain caps (x - L0)/L0 at 4 "
+                 "(grains pile up against the far wall) and which ends at 1 s; these runs use a "
+                 "domain sized for the runout and go on to 10 sqrt(H0/g) = 2 s. The deposit front "
+                 "is the robust measure; the quantile mostly measures how far single grains are "
+                 "thrown.")
     return "\n".join(F) + "\n"
