@@ -192,13 +192,14 @@ def _section(cal, checks, flips, alphas, seeds, table_dev):
     for (f, t), (alpha, got, _) in sorted(checks.items()):
         L.append(f"| {f} | {t:g} | {alpha:.3f} | {np.mean(got):.1f} | "
                  + ", ".join(f"{g:.1f}" for g in got) + " |")
+    pic, flip = PILE_ANGLE_TABLE[0.0], PILE_ANGLE_TABLE[0.95]
+    gap = {a: float(np.interp(a, *zip(*pic)) - np.interp(a, *zip(*flip))) for a in alphas}
     L.append("\nWhat this means for a user: `friction_angle` gives the requested slope to about "
              f"+-{TOLERANCE_DEG} deg in 2D at this resolution and for the flip_ratio it was "
-             "calibrated with; the scene loader uses the row of the scene's own flip_ratio (PIC "
-             "needs less alpha for the same slope: alpha = 0.4 gives "
-             f"{np.interp(0.4, *zip(*PILE_ANGLE_TABLE[0.0])):.1f} deg with PIC, "
-             f"{np.interp(0.4, *zip(*PILE_ANGLE_TABLE[0.95])):.1f} deg "
-             "with FLIP 0.95 in the table) and, in 3D, the 3D table below. With the default "
+             "calibrated with; the scene loader uses the row of the scene's own flip_ratio (in "
+             "the table the PIC pile stands " + ", ".join(f"{g:+.1f}" for g in gap.values())
+             + " deg against FLIP 0.95 at alpha = " + " / ".join(f"{a:g}" for a in gap)
+             + ") and, in 3D, the 3D table below. With the default "
              "FLIP ratio the angle is the one 3 s after the release; the pile is steeper before "
              "and keeps flattening afterwards (repose section). Not calibrated: other "
              "resolutions (the repose section's resolution runs, alpha = 0.5, PIC, seed 0, at "
