@@ -1,9 +1,11 @@
-"""Convergence of the collapse runout: grid refinement, PIC/FLIP ratio, particles per cell, and
-the run-to-run spread from the random jitter of the seeding (particles.seed).
+"""Convergence of the collapse runout: grid refinement, time step (cfl), PIC/FLIP ratio,
+particles per cell, and the run-to-run spread from the random jitter of the seeding
+(particles.seed).
 
 The 2D collapse of ``lube2005_collapse`` at a = 2 with L0 = 0.2 m (the scene of
 scenes/collapse_2d.toml); the model has no length scale, so the resolution is the number of
-cells across the column, L0/h = 5, 10, 20. Every setting is run with SEEDS different jitter
+cells across the column, L0/h = 5, 10, 20. The time step: cfl = CFLS (the default 0.5, then
+halved twice) at L0/h = 10, PIC and the default FLIP ratio. Every setting is run with SEEDS different jitter
 seeds; the table gives the mean and the spread (min - max), because a single run of a collapse
 at these resolutions is not reproducible to better than tens of percent under a change of seed.
 """
@@ -18,15 +20,18 @@ CASE = "convergence"
 A = 2.0
 L0 = 0.2
 SEEDS = (0, 1, 2)
+CFLS = (0.5, 0.25, 0.125)   # 0.5 is SolverSettings.cfl: those runs are the L0/h = 10 ones
 
 
-def _runs(ctx, h, flip=None, per_cell=None, seeds=SEEDS):
+def _runs(ctx, h, flip=None, per_cell=None, seeds=SEEDS, cfl=None):
     out = []
     for s in seeds:
         label = (f"a=2 L0={L0} h={h} flip={0.95 if flip is None else flip}"
-                 + (f" ppc={per_cell}" if per_cell else "") + f" seed={s}")
+                 + (f" ppc={per_cell}" if per_cell else "") + (f" cfl={cfl}" if cfl else "")
+                 + f" seed={s}")
+        extra = [f"particles.seed={s}"] + ([f"solver.cfl={cfl}"] if cfl else [])
         out.append(col.collapse(ctx, A, L0=L0, h=h, flip=flip, per_cell=per_cell, case=CASE,
-                                label=label, extra=[f"particles.seed={s}"]))
+                                label=label, extra=extra))
     return out
 
 
@@ -49,6 +54,10 @@ def run(ctx):
     res_ppc = {2: res_h[(0.02, 0.95)]}
     for p in ppcs:
         res_ppc[p] = _runs(ctx, 0.02, flip=0.95, per_cell=p, seeds=seeds)
+    cfls = () if ctx.quick else CFLS
+    res_dt = {(c, f): res_h[(0.02, f)] if c == CFLS[0] else _runs(ctx, 0.02, flip=f, seeds=seeds,
+                                                                     cfl=c)
+              for f in (0.0, 0.95) for c in cfls}
 
     sec = "convergence"
     ref = float(col.lube_runout(A))
@@ -60,6 +69,15 @@ def run(ctx):
                 reference="converged: change under 10%", ref_value=means[-2], value=means[-1],
                 tolerance="+-10%", status="pass" if abs(change) <= 0.10 else "fail",
                 error=f"{change:+.0%} (Lube: {ref:.2f})", section=sec)
+    for f in (0.0, 0.95) if cfls else ():
+        means = [_stats(res_dt[(c, f)], "runout")[0] for c in cfls]
+        change = means[-1] / means[-2] - 1
+        what = "PIC" if f == 0 else "default FLIP 0.95"
+        ctx.row(case=CASE, quantity=f"runout a = 2 ({what}), L0/h = 10, cfl {cfls[-2]:g} -> "
+                                    f"{cfls[-1]:g}",
+                reference="converged: change under 10%", ref_value=means[-2], value=means[-1],
+                tolerance="+-10%", status="pass" if abs(change) <= 0.10 else "fail",
+                error=f"{change:+.0%} (cfl {cfls[0]:g}: {means[0]:.2f})", section=sec)
     spread = [(_stats(r, "runout")[2] - _stats(r, "runout")[1]) / max(_stats(r, "runout")[0], 1e-9)
               for r in res_h.values() if len(r) > 1]
     if spread:
@@ -67,25 +85,30 @@ def run(ctx):
         ctx.row(case=CASE, quantity="runout spread over jitter seeds (max - min)/mean, worst setting",
                 reference="reproducible: under 10%", ref_value=0.1, value=worst, tolerance="< 10%",
                 status="pass" if worst <= 0.1 else "fail", error=f"{worst:.0%}", section=sec)
-    _plot(ctx, res_h, res_flip, res_ppc, hs, flips)
-    ctx.sections[CASE] = _section(res_h, res_flip, res_ppc, hs, flips, seeds)
+    _plot(ctx, res_h, res_flip, res_ppc, hs, flips, res_dt, cfls)
+    ctx.sections[CASE] = _section(res_h, res_flip, res_ppc, hs, flips, seeds, res_dt, cfls)
     mp = [_stats(res_h[(h, 0.0)], "runout")[0] for h in hs]
     md = [_stats(res_h[(h, 0.95)], "runout")[0] for h in hs]
     ctx.summary.append(
         "**Convergence (collapse a = 2, the default cone):** runout for L0/h = " + " / ".join(f"{L0 / h:.0f}" for h in hs)
         + ": PIC " + " / ".join(f"{v:.2f}" for v in mp) + ", default " + " / ".join(f"{v:.2f}" for v in md)
-        + f" (Lube {float(col.lube_runout(A)):.2f}); not converged"
+        + f" (Lube {float(col.lube_runout(A)):.2f})"
+        + (f"; at L0/h = 10 for cfl {' / '.join(f'{c:g}' for c in cfls)}: " + ", ".join(
+            ("PIC " if f == 0 else "default ")
+            + " / ".join(f"{_stats(res_dt[(c, f)], 'runout')[0]:.2f}" for c in cfls)
+            for f in (0.0, 0.95)) if cfls else "")
+        + "; not converged in h"
         + (f", and one run's runout moves by up to {max(spread):.0%} of the mean with the jitter seed."
            if spread else "."))
 
 
-def _plot(ctx, res_h, res_flip, res_ppc, hs, flips):
+def _plot(ctx, res_h, res_flip, res_ppc, hs, flips, res_dt=None, cfls=()):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import matplotlib.ticker
     ref = float(col.lube_runout(A))
-    fig, axs = plt.subplots(1, 3, figsize=(13, 4))
+    fig, axs = plt.subplots(1, 4 if cfls else 3, figsize=(17 if cfls else 13, 4))
     for f, c in ((0.0, "tab:blue"), (0.95, "tab:red")):
         n = [L0 / h for h in hs]
         for key, mk in (("runout", "o"), ("runout_q999", "x")):
@@ -124,6 +147,20 @@ def _plot(ctx, res_h, res_flip, res_ppc, hs, flips):
     axs[2].set_xlabel("particles per cell")
     axs[2].set_xticks([p * p for p in ps])
     axs[2].set_title(f"particles per cell, L0/h = {L0 / 0.02:.0f}", fontsize=9)
+    if cfls:
+        for f, c in ((0.0, "tab:blue"), (0.95, "tab:red")):
+            st = [_stats(res_dt[(cf, f)], "runout") for cf in cfls]
+            axs[3].errorbar(cfls, [s[0] for s in st], yerr=[[s[0] - s[1] for s in st],
+                                                            [s[2] - s[0] for s in st]],
+                            fmt="o-", color=c, capsize=3,
+                            label=f"{'PIC' if f == 0 else 'FLIP 0.95'}, deposit front")
+        axs[3].axhline(ref, color="k", label="Lube")
+        axs[3].set_xscale("log")
+        axs[3].set_xticks(list(cfls))
+        axs[3].set_xticklabels([f"{c:g}" for c in cfls])
+        axs[3].xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        axs[3].set_xlabel("cfl (time step ~ cfl h / speed)")
+        axs[3].set_title(f"time step, L0/h = {L0 / 0.02:.0f}", fontsize=9)
     for ax in axs:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
@@ -136,7 +173,7 @@ def _fmt_stats(runs, key):
     return f"{m:.2f} ({lo:.2f} - {hi:.2f})" if len(runs) > 1 else f"{m:.2f}"
 
 
-def _section(res_h, res_flip, res_ppc, hs, flips, seeds):
+def _section(res_h, res_flip, res_ppc, hs, flips, seeds, res_dt=None, cfls=()):
     L = ["## Convergence (collapse a = 2)\n",
          f"Analysis `validation/convergence.py` on `validation/scenes/lube2005_collapse_2d.toml` "
          f"with L0 = {L0} m, a = 2, alpha = 0.5, the default yield set (the cone) and default "
@@ -160,12 +197,20 @@ def _section(res_h, res_flip, res_ppc, hs, flips, seeds):
     for p, runs in sorted(res_ppc.items()):
         if p != 2:
             L.append(line(0.02, 0.95, p * p, runs))
+    if cfls:
+        L.append(f"\nTime step (L0/h = 10, 4 particles per cell; cfl {cfls[0]:g} is the default, "
+                 "the rows above): runout (front), mean (min - max)\n")
+        L.append("| flip_ratio | " + " | ".join(f"cfl {c:g}" for c in cfls) + " |")
+        L.append("|---|" + "---|" * len(cfls))
+        for f in (0.0, 0.95):
+            L.append(f"| {f} | " + " | ".join(_fmt_stats(res_dt[(c, f)], "runout") for c in cfls)
+                     + " |")
     L.append("")
-    L.append(_findings(res_h, res_flip, res_ppc, hs, flips))
+    L.append(_findings(res_h, res_flip, res_ppc, hs, flips, res_dt, cfls))
     return "\n".join(L) + "\n"
 
 
-def _findings(res_h, res_flip, res_ppc, hs, flips):
+def _findings(res_h, res_flip, res_ppc, hs, flips, res_dt=None, cfls=()):
     ref = float(col.lube_runout(A))
     F = ["### Findings\n"]
 
@@ -190,6 +235,14 @@ def _findings(res_h, res_flip, res_ppc, hs, flips):
              f"L0/h = {L0 / hs[-1]:.0f} takes {slowest} of stepping here, each halving of h about "
              "eight times that: 4x the cells, 2x the steps), or the answer depends on h in a way "
              "refinement does not remove; these runs cannot tell which.")
+    if cfls:
+        parts = []
+        for f, what in ((0.0, "PIC"), (0.95, "default FLIP 0.95")):
+            m = [_stats(res_dt[(c, f)], "runout")[0] for c in cfls]
+            parts.append(f"{what} " + " -> ".join(f"{v:.2f}" for v in m)
+                         + f" ({m[-1] / m[0] - 1:+.0%} from cfl {cfls[0]:g} to {cfls[-1]:g})")
+        F.append(f"- **Time step** (L0/h = 10, cfl " + " -> ".join(f"{c:g}" for c in cfls)
+                 + "): runout " + "; ".join(parts) + ".")
     st = [(f, _stats(res_flip[f], "runout")) for f in flips]
     F.append("- **FLIP ratio** (L0/h = 10): " + ", ".join(f"{f}: {s[0]:.2f} ({s[1]:.2f}-{s[2]:.2f})"
              for f, s in st)
