@@ -160,8 +160,8 @@ interpolated between them.
 
 The angle is the mean of the flank slopes along the grid axes and along the diagonals, not the
 axes alone: the box friction set is anisotropic, so a 3D pile is not round (axes steeper than
-diagonals by up to 5 deg at alpha = 0.5 with PIC, flatter by up to 4 deg at alpha = 0.2 with
-FLIP 0.95), and a pile the user sets up at any orientation, or round, has flanks facing every
+diagonals by up to 5 deg at alpha = 0.5 with PIC, flatter by up to 4 deg at alpha = 0.2-0.3
+with FLIP 0.95), and a pile the user sets up at any orientation, or round, has flanks facing every
 way; the direction average is the slope such a pile has on average, with either extreme within a
 few degrees. At the same alpha these means lay within +-2.5 deg of the 2D table (the 2D
 calibration's scatter) at every node but one when measured at friction_tol = 1e-5: FLIP 0.95
@@ -170,7 +170,11 @@ at alpha = 0.6, 20.4 against 24.8 deg (two of three seeds flattened to 17.8 and 
 are erratic: the same seed at commit 4446417 (solver changes since then are rounding-level for
 sand alone) gave 22.6 instead of 17.8 deg at alpha = 0.6, and 20.3 instead of 16.5 deg at
 alpha = 0.449; elsewhere the two commits agree within 1 deg. So FLIP requests above about 19 deg
-in 3D are the least certain part of the table."""
+in 3D are the least certain part of the table. Measured again at d518948 (the converged density
+correction, the table above): the seeds of every node span at most 0.3 deg, FLIP 0.95 at
+alpha >= 0.45 included, and the means lie within +-2.5 deg of the 2D table at 10 of 12 nodes;
+FLIP 0.95 at alpha = 0.4 and 0.5 stand 3.7 and 3.1 deg below it (the 2D FLIP row rose more
+with the new correction than the 3D one)."""
 
 
 FLIP_BLENDS = ("step", "time")

@@ -78,8 +78,8 @@ def test_cone_released_piles_steepen_with_alpha_and_stand_in_the_cone_band():
 
 def test_friction_angle_pic_gives_the_requested_pile():
     """Material.alpha_for_pile_angle is a measured calibration (docs/validation/README.md,
-    friction_angle calibration): 20 deg with PIC -> alpha 0.356 (table of 1ddff23), measured
-    19.6-21.2 deg over seeds 0-2 in the report (the mapping promises +-2.5 deg on the mean of
+    friction_angle calibration): 20 deg with PIC -> alpha 0.320 (table of c3944a8), measured
+    20.4 deg for each of seeds 0-2 in the report (the mapping promises +-2.5 deg on the mean of
     three seeds)."""
     alpha = Material.alpha_for_pile_angle(20.0, flip_ratio=0.0)
     angle = _flank_angle(*_release(alpha, end=2.0, yield_set="box"))
@@ -103,8 +103,8 @@ def test_friction_angle_scene_key_with_the_cone(angle):
 
 def test_friction_angle_scene_key_with_default_solver():
     """The box: [material] friction_angle = 10 with the default solver (FLIP 0.95),
-    the pile measured 3 s after the release as in the calibration: 9.5-10.8 deg over seeds 0-2
-    (alpha 0.262, table of 1ddff23)."""
+    the pile measured 3 s after the release as in the calibration: 9.4-9.6 deg over seeds 0-2
+    in the report (alpha 0.249, table of c3944a8)."""
     data = {"domain": {"size": [1.6, 0.3], "cell_size": H},
             "material": {"friction_angle": 10, "yield": "box"},
             "time": {"end": 3.0},
