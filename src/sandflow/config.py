@@ -84,8 +84,9 @@ class Material:
         slope, but flowing sand stops much flatter (piles come out near tan(angle) = alpha and
         level off at 24-31 deg however large alpha is; see docs/method.md, limitations). Angles
         above the table's last entry (2D: 30.2 deg with the default flip_ratio 0.95, 30.7 deg
-        with PIC; 3D: 28.7 and 29.7 deg) cannot be reached and raise a SceneError
-        naming the key and the limit of that dimension.
+        with PIC; 3D: 28.7 and 29.7 deg) cannot be reached and raise a
+        ``CalibrationRangeError`` naming the key and the limit of that dimension (the scene
+        parser reports it as a ``SceneError``).
         """
         if flip_ratio is None:
             flip_ratio = SolverSettings.flip_ratio
