@@ -22,9 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from .output import atomic_write_bytes
+# the name lives in run_folder; CHECKPOINT_NAME and checkpoint_path stay importable from here
+from .run_folder import CHECKPOINT_NAME, checkpoint_path
 from .state import State
 
-CHECKPOINT_NAME = "checkpoint.npz"
 CHECKPOINT_FORMAT = 1
 
 
@@ -37,10 +38,6 @@ class Checkpoint:
     frame: int
     state: State
     meta: dict
-
-
-def checkpoint_path(out_dir: Path) -> Path:
-    return Path(out_dir) / CHECKPOINT_NAME
 
 
 def _encode(value, name: str, arrays: dict):

@@ -17,6 +17,8 @@ import signal
 import sys
 from pathlib import Path
 
+from .run_folder import IMAGE_SUFFIX, MOVIE_NAME, PREVIEW_NAME, RENDER_DIR
+
 
 class UsageError(Exception):
     """A bad command line (exit status 2)."""
@@ -41,8 +43,8 @@ def _parser() -> argparse.ArgumentParser:
                        help="continue an interrupted run in --out from its last complete frame")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    p_render = sub.add_parser("render", help="render a run's frames to DIR/render/*.png and "
-                                             "DIR/movie.mp4")
+    p_render = sub.add_parser("render", help=f"render a run's frames to DIR/{RENDER_DIR}/"
+                                             f"*{IMAGE_SUFFIX} and DIR/{MOVIE_NAME}")
     p_render.add_argument("dir", type=Path)
     p_render.add_argument("--color", help="particle colouring: speed, height, vx, vy, vz, sand "
                                           "(default: [output] color, else speed)")
@@ -62,7 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     p_export.add_argument("--format", dest="formats", action="append", required=True,
                           choices=["ply", "vtk"], help="ply or vtk (repeatable)")
 
-    p_prev = sub.add_parser("preview", help="write DIR/preview.png from a run's frames")
+    p_prev = sub.add_parser("preview", help=f"write DIR/{PREVIEW_NAME} from a run's frames")
     p_prev.add_argument("dir", type=Path)
     return parser
 

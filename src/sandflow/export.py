@@ -12,8 +12,9 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from .output import atomic_write_bytes
-
-PLY_DIR, VTK_DIR, PVD_NAME = "ply", "vtk", "sand.pvd"
+# the names live in run_folder; PLY_DIR, VTK_DIR, PVD_NAME, ply_path and vtp_path stay
+# importable from here as well
+from .run_folder import PLY_DIR, PVD_NAME, VTK_DIR, VTP_SUFFIX, numbered, ply_path, vtp_path
 
 
 def _xyz(a: np.ndarray) -> np.ndarray:
@@ -91,14 +92,6 @@ def pvd_bytes(entries) -> bytes:
             f'<Collection>\n{rows}</Collection>\n</VTKFile>\n').encode("ascii")
 
 
-def ply_path(out_dir: Path, index: int) -> Path:
-    return Path(out_dir) / PLY_DIR / f"{index:05d}.ply"
-
-
-def vtp_path(out_dir: Path, index: int) -> Path:
-    return Path(out_dir) / VTK_DIR / f"{index:05d}.vtp"
-
-
 def write_exports(out_dir: Path, index: int, formats, t: float, x, v) -> list[Path]:
     """Write frame ``index`` in the non-npz ``formats`` ("ply", "vtk"). Returns the paths."""
     written = []
@@ -118,7 +111,8 @@ def write_exports(out_dir: Path, index: int, formats, t: float, x, v) -> list[Pa
 def write_pvd(out_dir: Path, frames) -> Path:
     """DIR/sand.pvd listing ``frames``, a list of (index, time [s])."""
     path = Path(out_dir) / PVD_NAME
-    atomic_write_bytes(path, pvd_bytes([(t, f"{VTK_DIR}/{k:05d}.vtp") for k, t in frames]))
+    atomic_write_bytes(path, pvd_bytes([(t, f"{VTK_DIR}/{numbered(k, VTP_SUFFIX)}")
+                                        for k, t in frames]))
     return path
 
 

@@ -12,19 +12,17 @@ from pathlib import Path
 
 import numpy as np
 
+from .run_folder import FRAME_SUFFIX, FRAMES_DIR, frame_path, summary_path, temporary_path
+
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
+    tmp = temporary_path(path)
     with open(tmp, "wb") as fh:
         fh.write(data)
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
-
-
-def frame_path(out_dir: Path, index: int) -> Path:
-    return Path(out_dir) / "frames" / f"{index:05d}.npz"
 
 
 def write_frame(out_dir: Path, index: int, **arrays) -> Path:
@@ -62,8 +60,9 @@ class RunError(ValueError):
 
 def list_frames(run_dir: Path) -> list[tuple[int, Path]]:
     """(index, path) of the complete frames DIR/frames/NNNNN.npz, in order."""
-    frames_dir = Path(run_dir) / "frames"
-    out = sorted((int(p.stem), p) for p in frames_dir.glob("*.npz") if p.stem.isdigit())
+    frames_dir = Path(run_dir) / FRAMES_DIR
+    out = sorted((int(p.stem), p) for p in frames_dir.glob(f"*{FRAME_SUFFIX}")
+                 if p.stem.isdigit())
     if not out:
         raise RunError(f"{frames_dir}: no frames (NNNNN.npz) there; run a scene first: "
                        f"sandflow run SCENE.toml --out {run_dir}")
@@ -71,7 +70,7 @@ def list_frames(run_dir: Path) -> list[tuple[int, Path]]:
 
 
 def read_summary(run_dir: Path) -> dict:
-    path = Path(run_dir) / "summary.json"
+    path = summary_path(run_dir)
     try:
         return json.loads(path.read_text())
     except FileNotFoundError:

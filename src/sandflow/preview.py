@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from .output import read_frame
+from .run_folder import FRAME_SUFFIX, FRAMES_DIR, PREVIEW_NAME
 
 
 def _box_outline(centre, rotation, half) -> np.ndarray:
@@ -83,9 +84,9 @@ def preview(run_dir: str | Path, out_path: str | Path | None = None, frames: int
     import matplotlib.pyplot as plt
 
     run_dir = Path(run_dir)
-    paths = sorted((run_dir / "frames").glob("*.npz"))
+    paths = sorted((run_dir / FRAMES_DIR).glob(f"*{FRAME_SUFFIX}"))
     if not paths:
-        raise FileNotFoundError(f"no frames in {run_dir / 'frames'}")
+        raise FileNotFoundError(f"no frames in {run_dir / FRAMES_DIR}")
     pick = [paths[i] for i in np.unique(np.linspace(0, len(paths) - 1, frames).round().astype(int))]
     data = [read_frame(p) for p in pick]
     drawing = _scene_drawing(run_dir)
@@ -111,7 +112,7 @@ def preview(run_dir: str | Path, out_path: str | Path | None = None, frames: int
         ax.set_aspect("equal")
         ax.set_title(f"t = {float(d['t']):.2f} s")
     fig.tight_layout()
-    out_path = Path(out_path) if out_path else run_dir / "preview.png"
+    out_path = Path(out_path) if out_path else run_dir / PREVIEW_NAME
     fig.savefig(out_path, dpi=120)
     plt.close(fig)
     return out_path

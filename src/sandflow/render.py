@@ -35,6 +35,8 @@ import numba as nb
 import numpy as np
 
 from .output import RunError, atomic_write_bytes, list_frames, read_frame, read_summary
+from .run_folder import (IMAGE_SUFFIX, MOVIE_NAME, MOVIE_TMP_NAME, RENDER_DIR, image_path,
+                         summary_path)
 
 BACKGROUND = np.array([246, 246, 244], dtype=np.uint8)
 SAND_RGB = np.array([0.86, 0.70, 0.45])
@@ -712,8 +714,7 @@ def _run_scene(run_dir: Path, overrides=()):
         if not isinstance(data, dict):
             raise TypeError("not a table")
     except (KeyError, TypeError) as exc:
-        raise RenderError(f"{Path(run_dir) / 'summary.json'}: no valid scene record ({exc})") \
-            from None
+        raise RenderError(f"{summary_path(run_dir)}: no valid scene record ({exc})") from None
     try:
         scene = parse_scene(apply_overrides(data, overrides))
     except SceneError as exc:
@@ -818,13 +819,13 @@ def render_run(run_dir: str | Path, color: str | None = None, size=None, every: 
         picked.append(frames[-1])
     coloring = coloring_for_run(color or scene.output.color, picked, scene.dim, scene.size)
     view = make_view(scene, boxes, size)
-    img_dir = run_dir / "render"
+    img_dir = run_dir / RENDER_DIR
     img_dir.mkdir(exist_ok=True)
-    for old in img_dir.glob("*.png"):
+    for old in img_dir.glob(f"*{IMAGE_SUFFIX}"):
         old.unlink()
     writer = None
-    movie_path = run_dir / "movie.mp4"
-    tmp_movie = run_dir / ".movie.tmp.mp4"
+    movie_path = run_dir / MOVIE_NAME
+    tmp_movie = run_dir / MOVIE_TMP_NAME
     if progress is None:
         progress = sys.stderr.isatty()
     bar = None
@@ -845,7 +846,7 @@ def render_run(run_dir: str | Path, color: str | None = None, size=None, every: 
             img = view.render(x, coloring.rgb(x, v), _frame_bodies(scene, d),
                               _frame_colliders(scene, boxes, d))
             img = annotate(img, f"t = {float(d['t']):.3f} s   frame {k}", coloring)
-            out = img_dir / f"{k:05d}.png"
+            out = image_path(run_dir, k)
             atomic_write_bytes(out, png_bytes(img))
             images.append(out)
             if writer is not None:

@@ -18,18 +18,18 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .checkpoint import CHECKPOINT_NAME, CheckpointError, load_checkpoint, save_checkpoint
-from .export import PLY_DIR, PVD_NAME, VTK_DIR, write_exports, write_pvd
+from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from .export import write_exports, write_pvd
 from .output import atomic_write_bytes, write_frame, write_json
+# the names live in run_folder; LOG_NAME and SUMMARY_NAME stay importable from here
+from .run_folder import (CHECKPOINT_NAME, FRAME_SUFFIX, FRAMES_DIR, IMAGE_SUFFIX, LOG_NAME,
+                         MOVIE_NAME, PLY_DIR, PLY_SUFFIX, PREVIEW_NAME, PVD_NAME, RENDER_DIR,
+                         SUMMARY_NAME, TMP_PATTERN, VTK_DIR, VTP_SUFFIX)
 from .colliders import BoxCollider, MovingCollider
 from .grid import Grid
 from .particles import particle_mass, seed_box, seed_sphere
 from .scene import Scene, SceneError
 from .step import Model, State, StepStats, step, time_step
-
-LOG_NAME = "log.jsonl"
-SUMMARY_NAME = "summary.json"
-
 
 
 def build(scene: Scene) -> tuple[Model, State]:
@@ -261,17 +261,18 @@ class Progress:
 
 def _clear_outputs(out: Path) -> None:
     """Remove what an earlier run left in ``out`` (only files sandflow writes)."""
-    for sub, pattern in (("frames", "*.npz"), (PLY_DIR, "*.ply"), (VTK_DIR, "*.vtp"),
-                         ("render", "*.png"), ("frames", ".*.tmp"), (PLY_DIR, ".*.tmp"),
-                         (VTK_DIR, ".*.tmp")):
+    for sub, pattern in ((FRAMES_DIR, f"*{FRAME_SUFFIX}"), (PLY_DIR, f"*{PLY_SUFFIX}"),
+                         (VTK_DIR, f"*{VTP_SUFFIX}"), (RENDER_DIR, f"*{IMAGE_SUFFIX}"),
+                         (FRAMES_DIR, TMP_PATTERN), (PLY_DIR, TMP_PATTERN),
+                         (VTK_DIR, TMP_PATTERN)):
         for p in (out / sub).glob(pattern):
             p.unlink()
-    for name in (PVD_NAME, LOG_NAME, CHECKPOINT_NAME, SUMMARY_NAME, "movie.mp4", "preview.png"):
+    for name in (PVD_NAME, LOG_NAME, CHECKPOINT_NAME, SUMMARY_NAME, MOVIE_NAME, PREVIEW_NAME):
         (out / name).unlink(missing_ok=True)
 
 
 def _drop_frames_after(out: Path, frame: int) -> None:
-    for sub, ext in (("frames", ".npz"), (PLY_DIR, ".ply"), (VTK_DIR, ".vtp")):
+    for sub, ext in ((FRAMES_DIR, FRAME_SUFFIX), (PLY_DIR, PLY_SUFFIX), (VTK_DIR, VTP_SUFFIX)):
         for p in (out / sub).glob(f"*{ext}"):
             if p.stem.isdigit() and int(p.stem) > frame:
                 p.unlink()
@@ -343,7 +344,7 @@ def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume:
                                   "pressure": 0.0},
                   "resumed_at_frames": []}
         log_lines = []
-    (out / "frames").mkdir(parents=True, exist_ok=True)
+    (out / FRAMES_DIR).mkdir(parents=True, exist_ok=True)
 
     wall_start = time.perf_counter()
     wall_before = totals["wall_time"]
@@ -355,7 +356,7 @@ def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume:
         return wall_before + time.perf_counter() - wall_start
 
     def summary() -> dict:
-        frames = sorted((out / "frames").glob("*.npz"))
+        frames = sorted((out / FRAMES_DIR).glob(f"*{FRAME_SUFFIX}"))
         return {
             "version": __version__,
             "status": status,
