@@ -5,8 +5,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .output import read_frame
+from .output import RunError, read_frame
 from .run_folder import FRAME_SUFFIX, FRAMES_DIR, PREVIEW_NAME
+from .run_record import frame_bodies, frame_colliders, run_scene
 
 
 def _box_outline(centre, rotation, half) -> np.ndarray:
@@ -54,11 +55,9 @@ def outlines(bodies) -> list[np.ndarray]:
 def _scene_drawing(run_dir: Path):
     """(scene, collider boxes) of the run for drawing its bodies, or None where the run's
     summary holds no readable scene (the particles are drawn all the same)."""
-    from .output import RunError
-    from .render import RenderError, _run_scene
     try:
-        return _run_scene(run_dir)
-    except (RenderError, RunError):
+        return run_scene(run_dir)
+    except RunError:                # RenderError is a RunError
         return None
 
 
@@ -66,10 +65,9 @@ def _frame_outlines(drawing, frame) -> list[np.ndarray]:
     """Outlines of the frame's rigid bodies, sphere colliders and collider boxes."""
     if drawing is None:
         return []
-    from .render import _frame_bodies, _frame_colliders
     scene, boxes = drawing
-    polys = outlines(_frame_bodies(scene, frame))
-    moved = _frame_colliders(scene, boxes, frame)
+    polys = outlines(frame_bodies(scene, frame))
+    moved = frame_colliders(scene, boxes, frame)
     for lo, hi in (boxes if moved is None else moved):
         d = len(lo)
         polys.append(_box_outline(0.5 * (lo + hi), np.eye(d), 0.5 * (hi - lo)))

@@ -34,9 +34,10 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from .output import RunError, atomic_write_bytes, list_frames, read_frame, read_summary
-from .run_folder import (IMAGE_SUFFIX, MOVIE_NAME, MOVIE_TMP_NAME, RENDER_DIR, image_path,
-                         summary_path)
+from .output import atomic_write_bytes, list_frames, read_frame
+from .run_folder import IMAGE_SUFFIX, MOVIE_NAME, MOVIE_TMP_NAME, RENDER_DIR, image_path
+# RenderError lives in run_record (its checks raise it too) and stays importable from here
+from .run_record import RenderError, frame_bodies, frame_colliders, run_scene
 
 BACKGROUND = np.array([246, 246, 244], dtype=np.uint8)
 SAND_RGB = np.array([0.86, 0.70, 0.45])
@@ -47,10 +48,6 @@ EDGE_RGB = np.array([0.25, 0.25, 0.28])
 DEFAULT_3D = (1280, 720)
 DEFAULT_2D_WIDTH = 1280
 TEXT_BAND = 28          # pixels above the 2D domain for the time label and the colour bar
-
-
-class RenderError(RunError):
-    """A run that cannot be rendered (no frames, bad option): one line naming the problem."""
 
 
 # ------------------------------------------------------------------------------ rasterisers
@@ -700,88 +697,6 @@ class RenderResult:
     coloring: Coloring
 
 
-def _run_scene(run_dir: Path, overrides=()):
-    """The scene a run was made from (from its summary.json), with ``output.*`` overrides."""
-    from .grid import Grid
-    from .scene import SceneError, apply_overrides, parse_scene
-    summary = read_summary(run_dir)
-    for item in overrides:
-        if not str(item).startswith("output."):
-            raise RenderError(f"--set {item}: sandflow render takes only output.* keys "
-                              f"(color, resolution, camera); the run itself is done")
-    try:
-        data = summary["scene"]
-        if not isinstance(data, dict):
-            raise TypeError("not a table")
-    except (KeyError, TypeError) as exc:
-        raise RenderError(f"{summary_path(run_dir)}: no valid scene record ({exc})") from None
-    try:
-        scene = parse_scene(apply_overrides(data, overrides))
-    except SceneError as exc:
-        raise RenderError(f"{exc}") from None
-    grid = Grid(tuple(round(c / scene.cell_size) for c in scene.size), scene.cell_size)
-    boxes = []
-    for col in scene.colliders:
-        if getattr(col, "shape", "box") == "sphere":
-            continue            # drawn as a body (``_frame_bodies``)
-        s = col.snapped(grid)
-        boxes.append((np.asarray(s.lo), np.asarray(s.hi)))
-    return scene, boxes
-
-
-def _sphere_colliders(scene, frame: dict) -> list:
-    """Sphere colliders as bodies to draw, at their frame centres (collider_x) or, without
-    that key, where the scene puts them."""
-    cx = frame.get("collider_x")
-    out = []
-    for k, col in enumerate(scene.colliders):
-        if getattr(col, "shape", "box") == "sphere":
-            body = col.body(0.0, 0.0)
-            if cx is not None and len(cx) == len(scene.colliders):
-                body.x = np.asarray(cx[k], float)
-            out.append(body)
-    return out
-
-
-def _frame_bodies(scene, frame: dict) -> list:
-    """The scene's rigid bodies placed where the frame has them (body_x, body_q), and its
-    sphere colliders."""
-    if not scene.bodies or "body_x" not in frame:
-        return _sphere_colliders(scene, frame)
-    out = _sphere_colliders(scene, frame)
-    for body, x, q in zip(scene.bodies, frame["body_x"], frame["body_q"]):
-        placed = body.copy()
-        placed.x = np.asarray(x, float)
-        if scene.dim == 2:
-            placed.orientation = float(q)
-        else:
-            q = np.asarray(q, float)
-            placed.orientation = q / np.linalg.norm(q)
-        out.append(placed)
-    return out
-
-
-def _frame_colliders(scene, boxes, frame: dict):
-    """The collider boxes where the frame has them: with a frame key ``collider_x`` (C x d
-    centres of the [[collider]] entries, in scene order) each drawn box is moved by its
-    centre's offset from the scene's; without it None (the boxes do not move)."""
-    if "collider_x" not in frame:
-        return None
-    cx = np.asarray(frame["collider_x"], float)
-    n = len(scene.colliders)
-    if cx.shape != (n, scene.dim):
-        raise RenderError(f"frame key collider_x has shape {cx.shape}: the scene has "
-                          f"{n} [[collider]] entries in {scene.dim}D, so it must be "
-                          f"({n}, {scene.dim})")
-    cols = [(col, c) for col, c in zip(scene.colliders, cx)
-            if getattr(col, "shape", "box") != "sphere"]        # spheres: ``_frame_bodies``
-    out = []
-    for (col, c), (lo, hi) in zip(cols, boxes):
-        shift = c - 0.5 * (np.asarray(col.lo, float) + np.asarray(col.hi, float))
-        out.append((lo + shift, hi + shift))
-    return out
-
-
 def make_view(scene, boxes, size=None):
     """The View2D / View3D of a scene; ``size`` (width, height) or None for the defaults."""
     radius = 0.5 * scene.cell_size / scene.per_cell
@@ -812,7 +727,7 @@ def render_run(run_dir: str | Path, color: str | None = None, size=None, every: 
     ``overrides``: ``output.KEY=VALUE`` strings changing the recorded [output] options."""
     run_dir = Path(run_dir)
     frames = list_frames(run_dir)
-    scene, boxes = _run_scene(run_dir, overrides)
+    scene, boxes = run_scene(run_dir, overrides)
     ffmpeg = _movie_writer() if movie else None
     picked = frames[::every]
     if picked[-1] != frames[-1]:
@@ -843,8 +758,8 @@ def render_run(run_dir: str | Path, color: str | None = None, size=None, every: 
         for k, path in picked:
             d = read_frame(path)
             x, v = d["x"], d["v"]
-            img = view.render(x, coloring.rgb(x, v), _frame_bodies(scene, d),
-                              _frame_colliders(scene, boxes, d))
+            img = view.render(x, coloring.rgb(x, v), frame_bodies(scene, d),
+                              frame_colliders(scene, boxes, d))
             img = annotate(img, f"t = {float(d['t']):.3f} s   frame {k}", coloring)
             out = image_path(run_dir, k)
             atomic_write_bytes(out, png_bytes(img))

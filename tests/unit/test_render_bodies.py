@@ -10,7 +10,8 @@ from sandflow.bodies import RigidBody
 from sandflow.colliders import BoxCollider
 from sandflow.output import write_frame
 from sandflow.render import (BACKGROUND, BODY_RGB, COLLIDER_RGB, Camera, View2D, View3D,
-                             _frame_colliders, render_run)
+                             render_run)
+from sandflow.run_record import frame_colliders
 
 SIZE = (0.4, 0.3, 0.2)
 # on the plane y = 0.15 - 0.6, looking along +y at the domain's middle: world x is image right,
@@ -156,8 +157,8 @@ def test_collider_x_moves_colliders_in_2d_and_3d():
     lo, hi = np.array([0.05, 0.0, 0.05]), np.array([0.1, 0.3, 0.1])
     scene = SimpleNamespace(dim=3, colliders=[BoxCollider(tuple(lo), tuple(hi))])
     boxes = [(lo, hi)]
-    assert _frame_colliders(scene, boxes, {}) is None
-    moved = _frame_colliders(scene, boxes, {"collider_x": np.array([[0.3, 0.15, 0.13]])})
+    assert frame_colliders(scene, boxes, {}) is None
+    moved = frame_colliders(scene, boxes, {"collider_x": np.array([[0.3, 0.15, 0.13]])})
     assert np.allclose(moved[0][0], [0.275, 0.0, 0.105]) and np.allclose(moved[0][1],
                                                                          [0.325, 0.3, 0.155])
     view = bare_view(boxes)
@@ -170,7 +171,7 @@ def test_collider_x_moves_colliders_in_2d_and_3d():
     scene2 = SimpleNamespace(dim=2, colliders=[BoxCollider((0.3, 0.0), (0.36, 0.06))])
     boxes2 = [(np.array([0.3, 0.0]), np.array([0.36, 0.06]))]
     view2 = View2D(np.array([0.4, 0.2]), boxes2, radius=0.003, width=400)
-    moved2 = _frame_colliders(scene2, boxes2, {"collider_x": np.array([[0.1, 0.1]])})
+    moved2 = frame_colliders(scene2, boxes2, {"collider_x": np.array([[0.1, 0.1]])})
     img2 = view2.render(np.zeros((0, 2)), np.zeros((0, 3)), colliders=moved2)
     colour = (COLLIDER_RGB * 255 + 0.5).astype(np.uint8)
     (ax, bx), (ay, by) = view2.to_pixels(np.array([[0.1, 0.1], [0.33, 0.03]]))
