@@ -1,7 +1,8 @@
 """The package's import structure (issue 15): no import circles among sandflow's modules, the
-method does not import the scene format, the run folder, the pictures or the CLI, and parsing a
+method does not import the scene format, the run folder, the pictures or the CLI, parsing a
 scene does not import the solver or Numba (``render`` and ``preview`` read a run's scene record
-through it)."""
+through it), no module imports another's private (underscore) names, and the run folder's file
+and folder names are written out only in ``run_folder``."""
 from __future__ import annotations
 
 import ast
@@ -19,7 +20,7 @@ METHOD = {"bodies", "colliders", "config", "coupling", "density", "friction", "f
 """The method's modules: the physics, its solvers and its data (no disk, no TOML)."""
 
 OUTSIDE_THE_METHOD = {"scene", "simulation", "cli", "output", "checkpoint", "export", "render",
-                      "preview"}
+                      "preview", "run_folder", "run_record"}
 
 
 def _imports(module: str) -> set[str]:
@@ -100,3 +101,81 @@ def test_the_compiled_solver_loops_import_no_physics_module():
     # qp_kernels holds the QP loops; the products they call live in kernels (the bodies'
     # coupling term included), not in the physics modules that build them
     assert _imports("qp_kernels") <= {"kernels"}
+
+
+def _sandflow_module(node: ast.ImportFrom) -> bool:
+    """Whether ``node`` imports from sandflow (``from .x``, ``from . ``, ``from sandflow.x``)."""
+    return node.level >= 1 or (node.module or "").split(".")[0] == "sandflow"
+
+
+def test_no_module_imports_a_private_name_of_another():
+    # ``from .x import _y`` (or ``from sandflow.x import _y``), and ``x._y`` on a sandflow
+    # module bound by ``from . import x`` / ``import sandflow.x as x``: a name another module
+    # needs loses its underscore (tests may still reach private names)
+    modules = {p.stem for p in PACKAGE.glob("*.py")}
+    wrong = []
+    for path in sorted(PACKAGE.glob("*.py")):
+        tree = ast.parse(path.read_text())
+        bound = set()                   # local names of sandflow modules
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and _sandflow_module(node):
+                for a in node.names:
+                    if a.name.startswith("_") and not a.name.startswith("__"):
+                        wrong.append(f"{path.stem}:{node.lineno} imports {a.name} from "
+                                     f"{'.' * node.level}{node.module or ''}")
+                    if a.name in modules and node.module in (None, "sandflow"):
+                        bound.add(a.asname or a.name)
+            elif isinstance(node, ast.Import):
+                for a in node.names:
+                    if a.name.startswith("sandflow.") and a.asname:
+                        bound.add(a.asname)
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                    and node.value.id in bound and node.attr.startswith("_")
+                    and not node.attr.startswith("__")):
+                wrong.append(f"{path.stem}:{node.lineno} uses {node.value.id}.{node.attr}")
+    assert not wrong, "private names taken from another module: " + "; ".join(wrong)
+
+
+def _run_folder_names() -> dict[str, str]:
+    """run_folder's constants (NAME: value), read from its source."""
+    tree = ast.parse((PACKAGE / "run_folder.py").read_text())
+    out = {}
+    for node in tree.body:
+        if (isinstance(node, ast.Assign) and len(node.targets) == 1
+                and isinstance(node.targets[0], ast.Name) and node.targets[0].id.isupper()
+                and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str)):
+            out[node.targets[0].id] = node.value.value
+    return out
+
+
+def test_the_run_folder_imports_nothing_from_sandflow():
+    assert _imports("run_folder") == set()
+
+
+def test_the_run_folder_names_are_written_out_only_in_run_folder():
+    # every file and folder name of a run folder (docs/output-format.md) is a constant of
+    # run_folder; elsewhere no string (docstrings aside) equals one (or a suffix's glob,
+    # "*.npz"), and none holds a file name (e.g. a help text "DIR/movie.mp4"). PLY_DIR, VTK_DIR and RENDER_DIR are left out of
+    # the check: "ply" and "vtk" are also the format names of [output] formats and "render"
+    # the command's name
+    names = _run_folder_names()
+    assert {"FRAMES_DIR", "PLY_DIR", "VTK_DIR", "PVD_NAME", "LOG_NAME", "CHECKPOINT_NAME",
+            "SUMMARY_NAME", "RENDER_DIR", "MOVIE_NAME", "PREVIEW_NAME"} <= set(names)
+    for folder in ("PLY_DIR", "VTK_DIR", "RENDER_DIR"):
+        del names[folder]
+    files = {v for k, v in names.items() if k.endswith("_NAME")}
+    literals = set(names.values()) | {"*" + v for k, v in names.items() if k.endswith("_SUFFIX")}
+    wrong = []
+    for path in sorted(PACKAGE.glob("*.py")):
+        if path.stem == "run_folder":
+            continue
+        tree = ast.parse(path.read_text())
+        prose = {id(n.value) for n in ast.walk(tree)          # docstrings, bare strings
+                 if isinstance(n, ast.Expr) and isinstance(n.value, ast.Constant)}
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Constant) and isinstance(node.value, str)
+                    and id(node) not in prose):
+                if node.value in literals or any(f in node.value for f in files):
+                    wrong.append(f"{path.stem}:{node.lineno} {node.value!r}")
+    assert not wrong, "run-folder names outside run_folder.py: " + "; ".join(wrong)
