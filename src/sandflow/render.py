@@ -15,9 +15,9 @@ from the depth buffer alone (unsharp masking of the depth buffer at two scales: 
 and contact shadows), and depth fog. The rasterisers are Numba loops; everything else is
 vectorised NumPy.
 
-Bodies and colliders are posed per frame from the frame's data: ``body_x`` / ``body_q`` place the
-scene's bodies, and ``collider_x`` (when a frame has it) moves each collider box by its centre's
-offset from the scene position.
+Bodies and colliders are posed per frame from the frame's data (``run_record``): ``body_x`` /
+``body_q`` place the scene's bodies, and ``collider_x`` (when a frame has it) moves each collider
+box by its centre's offset from the scene position.
 
 ``render_run`` writes DIR/render/NNNNN.png for the frames and DIR/movie.mp4 (H.264 through the
 ffmpeg binary that the imageio-ffmpeg wheel carries; optional extra ``sandflow[render]``).
