@@ -33,7 +33,10 @@ Findings (2026-12-21, main at d518948, cone, collapse captured at 0.15 s in 2D, 
   5e-6: accepted t <= 0.004). At EPS = 1e-8 the full step is 27x longer than in 2D (|d|_inf
   0.30 against 0.011) while G d is nearly 0: the direction is mostly a self-equilibrated
   stress, which the rigid cells' weak compliance makes cheap and which carries near-yield
-  rigid cells out of their balls. A Levenberg-Marquardt term on every free direction (``lm``,
+  rigid cells out of their balls. The step's own flux phi is no better: 3e-3 to 5e-4 from the
+  reference over 6 steps in 3D (2D: 7.5e-5, 2e-7, 5e-9 from the second step on), so the
+  linearisation at FISTA's active set does not predict the 3D solution (the active count
+  still grows 1,785 -> 1,894 of 2,052 balls over the steps). A Levenberg-Marquardt term on every free direction (``lm``,
   trust-region update of rho) converges in 2D (1e-7 after 12 steps from rho = 1e-2) but in 3D
   only reaches 4.6e-4 in 15 steps. The primal (flux-space) semismooth Newton with Huber
   smoothing and continuation in gamma (``primal_newton``, Armijo line search; no stress
