@@ -38,7 +38,7 @@ def instrument(rec):
     """Wrap step.correct_density / step.solve_stresses to append one record per step."""
     cd0, ss0 = st.correct_density, st.solve_stresses
     cur = {"dx": 0.0}
-    import sandflow.density as dens
+    import sandflow.density_correction as dens
     pd0 = dens.DensityCorrection.particle_displacement
 
     def pd(self, pos, face_disp, max_cells):

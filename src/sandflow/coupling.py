@@ -50,7 +50,7 @@ import numba as nb
 import numpy as np
 
 from .grid import Grid, SolidMask
-from .kernels import coupled_apply
+from .operator_kernels import coupled_apply
 
 
 def _velocity_rows(r: np.ndarray, axis: int) -> np.ndarray:
@@ -217,7 +217,7 @@ class CoupledTerm:
         return inert
 
     def kernel_arrays(self) -> tuple:
-        """The arguments of ``kernels.coupled_apply`` after (v, out), for compiled solvers that apply
+        """The arguments of ``operator_kernels.coupled_apply`` after (v, out), for compiled solvers that apply
         the term inside their loop (``qp_kernels.mprgp_pressure``)."""
         return (self.cols, self.coefs, self.w, self.ptr, self.pos, self.phi, self.rows,
                 self.minv, self._y, self._z)
@@ -228,7 +228,7 @@ class CoupledTerm:
         ``support``; entries whose column is off it get coefficient 0 (and the position of the
         next unknown of the support, so that they add 0 to different entries: all at one
         position, each add waits for the previous one's store, +50% on the term's cost). With
-        v = 0 off the support (a QP's unknowns of bound 0), ``kernels.coupled_apply`` on v_S then adds
+        v = 0 off the support (a QP's unknowns of bound 0), ``operator_kernels.coupled_apply`` on v_S then adds
         (D^T E D v)_S to out_S: the dropped entries multiply zeros, and only the support's
         rows of the product are kept. The rows of F stay (the bodies' entries index them)."""
         support = np.asarray(support, dtype=np.int64)

@@ -29,7 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .grid import SolidMask, pad_axis, take
-from .kernels import csr_normal_apply, csr_transpose_apply, face_classes, friction_apply_2d, friction_apply_3d
+from .operator_kernels import csr_normal_apply, csr_transpose_apply, face_classes, friction_apply_2d, friction_apply_3d
 from .operators import stress_div, stress_div_adjoint
 from .packing import Packing
 from .qp import BoxProjector, QPResult, apgd

@@ -12,7 +12,7 @@ orthonormal basis of the symmetric traceless tensors, so that |m_c| = ||s_c||_F:
 The MAC divergence needs the off-diagonal s_ab on the edges: on an interior edge (its 4 cells
 fluid) it is the mean of those cells' s_ab. An edge that touches a wall face keeps an unknown
 of its own (Coulomb friction against the wall's normal stress, as with the box), scaled alike:
-s_ab = t / sqrt 2. So D2_cone = D2_box T for the fixed map T (``kernels.cone_to_box``), and
+s_ab = t / sqrt 2. So D2_cone = D2_box T for the fixed map T (``operator_kernels.cone_to_box``), and
 
     minimise  1/2 v^T T^T A2_box T v + (T^T b2_box)^T v
     subject to  |m_c| <= sqrt(3) alpha p~_c  per cell (one ball of 2 or 5 components),
@@ -51,7 +51,7 @@ import scipy.sparse as sp
 
 from .friction import FrictionProblem, edge_pressure
 from .grid import SolidMask, pad_axis, take
-from .kernels import box_to_cone, cone_to_box
+from .operator_kernels import box_to_cone, cone_to_box
 from .packing import Packing
 from .qp_kernels import ball_gradient_step, ball_residual, cone_apply_flat, project_balls_into
 

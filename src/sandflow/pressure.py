@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from .grid import SolidMask
-from .kernels import face_classes, pressure_apply_2d, pressure_apply_3d
+from .operator_kernels import face_classes, pressure_apply_2d, pressure_apply_3d
 from .operators import grad, grad_adjoint
 from .packing import Packing
 from .qp import QPResult, mprgp

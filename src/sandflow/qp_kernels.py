@@ -18,7 +18,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .kernels import (box_to_cone_into, cone_to_box_into, coupled_apply, csr_normal_apply_into,
+from .operator_kernels import (box_to_cone_into, cone_to_box_into, coupled_apply, csr_normal_apply_into,
                       friction_apply_2d, friction_apply_2d_into, friction_apply_3d,
                       friction_apply_3d_into, pressure_apply_flat)
 
@@ -266,7 +266,7 @@ def dot(a, b):
 
 @nb.njit(cache=True)
 def friction_apply_flat(x, shape, c0, c1, c2):
-    """A2 x (``kernels.friction_apply_2d`` / ``_3d``, a new array) with the face classes
+    """A2 x (``operator_kernels.friction_apply_2d`` / ``_3d``, a new array) with the face classes
     flattened (1D, C order) and the grid shape as a tuple of 3 (nz = 0 in 2D), so that one
     compiled solver (``apgd_friction``) serves both dimensions."""
     nx, ny, nz = shape
@@ -290,7 +290,7 @@ def cone_work(shape, n_box):
 
 @nb.njit(cache=True)
 def cone_apply_into(x, out, shape, c0, c1, c2, interior, work):
-    """out = T^T A2_box T x, the cone yield set's A2 (``kernels.cone_to_box_into``,
+    """out = T^T A2_box T x, the cone yield set's A2 (``operator_kernels.cone_to_box_into``,
     ``box_to_cone_into``, the box stencil between them), with the scratch arrays ``work`` of
     ``cone_work`` (no allocation: fresh large arrays per product cost page faults, 9 against 1.2
     ms on 40 x 40 x 48 cells)."""
@@ -327,7 +327,7 @@ def _friction_operator(x, out, indptr, indices, data, shape, c0, c1, c2, cone, i
     vector of all unknowns, 0 off var); with ``cone`` the stencil is the cone yield set's
     (``cone_apply_into`` with the edges' ``interior`` flags and its scratch ``work``, into
     ``out``, or with var into ``afull``, a scratch of all unknowns); when ``coupled``, plus the
-    bodies' term D^T E D (``kernels.coupled_apply`` with the arrays ``cp`` of a
+    bodies' term D^T E D (``operator_kernels.coupled_apply`` with the arrays ``cp`` of a
     ``CoupledTerm``, indexed like x). Returns the array holding A x."""
     if indptr.size > 0:
         csr_normal_apply_into(indptr, indices, data, x, out)
@@ -470,7 +470,7 @@ def apgd_stencil(shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, tol
 
 @nb.njit(cache=True)
 def _apply_compact(v, var, full, shape, c0, c1, c2, walls, coupled, cp):
-    """A1 (plus, when ``coupled``, the bodies' term D^T E D: ``kernels.coupled_apply`` with
+    """A1 (plus, when ``coupled``, the bodies' term D^T E D: ``operator_kernels.coupled_apply`` with
     the arrays ``cp`` of a ``CoupledTerm``) restricted to the entries ``var`` (the others fixed
     at 0): full[var] = v, then (A full)[var]; ``full`` is a scratch vector of the whole
     layout, 0 outside var."""
@@ -498,7 +498,7 @@ def _gradient(x, var, full, shape, c0, c1, c2, walls, coupled, cp, b):
 @nb.njit(cache=True)
 def mprgp_pressure(shape, c0, c1, c2, walls, coupled, cp, var, n_full, b, lo, hi, x0, tol, rtol,
                    max_iter, abar):
-    """``qp.mprgp`` for A = A1 (``kernels.pressure_apply_flat``: grid shape, flattened face
+    """``qp.mprgp`` for A = A1 (``operator_kernels.pressure_apply_flat``: grid shape, flattened face
     classes, walls; plus the bodies' coupling term when ``coupled``, see ``_apply_compact``)
     restricted to the entries ``var`` (the others are fixed at 0 and left out;
     b, lo, hi, x0 are given on var), as one compiled loop: the same steps, stopping rule and

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .density import DensityCorrection
+from .density_correction import DensityCorrection
 from .friction import FrictionProblem
 from .friction_cone import ConeFrictionProblem
 from .grid import Grid, SolidMask

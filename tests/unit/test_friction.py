@@ -263,7 +263,7 @@ def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, yie
     rounding (same iterations, solution, residual and fluxes), on the QPs of a scene with a
     body in sand."""
     import sandflow.friction as friction
-    from sandflow.kernels import coupled_apply
+    from sandflow.operator_kernels import coupled_apply
     calls = [c for c in _captured_coupled_qps(d, yield_set) if c[3].any()]    # (as it runs)
     assert len(calls) >= 4
     monkeypatch.setattr(friction, "SUPPORT_FRACTION_MAX", {2: 1.0, 3: 1.0})   # always on it

@@ -4,7 +4,7 @@ import pytest
 
 from sandflow.friction import FrictionProblem
 from sandflow.grid import Grid, SolidMask
-from sandflow.kernels import CLOSED, INTERIOR, WALL_MINUS, WALL_PLUS, face_classes
+from sandflow.operator_kernels import CLOSED, INTERIOR, WALL_MINUS, WALL_PLUS, face_classes
 from sandflow.pressure import PressureProblem
 
 

@@ -14,9 +14,9 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / "src" / "sandflow"
 
-METHOD = {"bodies", "colliders", "config", "coupling", "density", "friction", "friction_cone",
-          "grid", "kernels", "operators", "packing", "particles", "pressure", "qp", "qp_kernels",
-          "region", "state", "step", "transfer"}
+METHOD = {"bodies", "colliders", "config", "coupling", "density_correction", "friction",
+          "friction_cone", "grid", "operator_kernels", "operators", "packing", "particles",
+          "pressure", "qp", "qp_kernels", "region", "state", "step", "transfer"}
 """The method's modules: the physics, its solvers and its data (no disk, no TOML)."""
 
 OUTSIDE_THE_METHOD = {"scene", "simulation", "cli", "output", "checkpoint", "export", "render",
@@ -94,13 +94,13 @@ def test_parsing_a_scene_imports_neither_the_solver_nor_numba():
                          timeout=120, check=True).stdout.split("\n")
     loaded = set(out[0].split())
     assert out[1] == "False", f"numba imported by the scene parser (with {sorted(loaded)})"
-    assert not loaded & {"step", "region", "friction", "pressure", "qp_kernels", "kernels"}
+    assert not loaded & {"step", "region", "friction", "pressure", "qp_kernels", "operator_kernels"}
 
 
 def test_the_compiled_solver_loops_import_no_physics_module():
-    # qp_kernels holds the QP loops; the products they call live in kernels (the bodies'
+    # qp_kernels holds the QP loops; the products they call live in operator_kernels (the bodies'
     # coupling term included), not in the physics modules that build them
-    assert _imports("qp_kernels") <= {"kernels"}
+    assert _imports("qp_kernels") <= {"operator_kernels"}
 
 
 def _sandflow_module(node: ast.ImportFrom) -> bool:

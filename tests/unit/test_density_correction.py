@@ -3,7 +3,7 @@ import numpy as np
 
 from sandflow.bodies import RigidBody
 from sandflow.coupling import Coupling
-from sandflow.density import DensityCorrection, occupied
+from sandflow.density_correction import DensityCorrection, occupied
 from sandflow.grid import Grid, SolidMask
 
 
