@@ -7,9 +7,10 @@ plan of ../shared/notes/solver-speed.md), tried on captured final-pass QPs
     PYTHONPATH=src .venv/bin/python -c "import sys; sys.path.insert(0, 'dev/probes'); \
         import friction_newton as f; f.amg_counts(sys.argv[1:])" runs/qps/qp_2d_50.npz
 
-Environment: NEWTON=0 (FISTA only), FISTA=0 (Newton only), OUTER (Newton steps, 12), EPS (the
+FISTA's own iteration counts on the same files: ``benchmarks/bench_friction_solvers.py``.
+Environment: OUTER (Newton steps, 12), SMOOTH (FISTA iterations before each, 10), EPS (the
 rigid cells' compliance, 1e-8), DELTA (how close to its bound a ball counts as active, 1e-6),
-EDGES_FIXED=1 (wall edges never move), REF_ITS (reference iterations, 200000).
+EDGES_FIXED=1 (wall edges never move), REF_ITS (reference iterations, 40000).
 
 The Newton step. At a feasible x (after SMOOTH FISTA iterations, 10), with q = q_p + G x and
 g = G^T q: a ball on its bound whose gradient points outwards is active, with the multiplier
@@ -63,9 +64,10 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 sys.path.insert(0, "benchmarks")
+from bench_friction_solvers import fista as bench_fista  # noqa: E402
 from friction_qps import load  # noqa: E402
 
-from sandflow.qp_kernels import apgd_csr, project_balls_into  # noqa: E402
+from sandflow.qp_kernels import project_balls_into  # noqa: E402
 
 
 EPS = float(os.environ.get("EPS", "1e-8"))
@@ -73,11 +75,8 @@ DELTA = float(os.environ.get("DELTA", "1e-6"))
 
 
 def fista(qp, x0, iters, tol=0.0):
-    G = qp["G"]
-    b = G.T @ qp["q_p"]
-    x, it, _, res, _ = apgd_csr(qp["indptr"], qp["indices"], qp["data"], b, qp["m"],
-                                int(qp["n_balls"]), x0, 1.0 / float(qp["lipschitz"]), tol, 0.0,
-                                int(iters), 5, int(qp["ball_k"]))
+    """(x, iterations, KKT residual) of the benchmark's FISTA (the step's compiled loop)."""
+    x, it, res, _ = bench_fista(qp, x0, iters, tol)
     return x, it, res
 
 
@@ -216,53 +215,26 @@ def line_search(qp, x, d, f0):
     return x, 0.0, f0
 
 
-def newton(qp, x0, ref_q, outer=int(os.environ.get('OUTER', '12')), smooth=10, log=True):
+def line_searched(qp, x0, ref_q, direction, outer, smooth, label="outer", log=True):
+    """Outer loop: SMOOTH FISTA iterations, then the step of ``direction(qp, x)`` (returning
+    (d, active, free)) with the projected line search; the flux error per step."""
     x = project(qp, x0.copy())
     hist = []
     for o in range(outer):
         if smooth:
             x, _, _ = fista(qp, x, smooth)
-        d, n_act, n_free = newton_direction(qp, x)
-        f0 = energy(qp, x)
-        x, t, f = line_search(qp, x, d, f0)
+        d, n_act, n_free = direction(qp, x)
+        x, t, _ = line_search(qp, x, d, energy(qp, x))
         err = float(np.abs(flux(qp, x) - ref_q).max())
         hist.append((o + 1, err, kkt(qp, x), t))
         if log:
-            print(f"    outer {o + 1}: flux err {err:.2e}, kkt {hist[-1][2]:.2e}, t {t:.3g}, "
-                  f"active {n_act}, free {n_free}")
+            print(f"    {label} {o + 1}: flux err {err:.2e}, kkt {hist[-1][2]:.2e}, t {t:.3g}, "
+                  f"active {n_act}, free {n_free}", flush=True)
     return x, hist
 
 
-def main(paths):
-    for path in paths:
-        qp = load(path)
-        t0 = time.perf_counter()
-        xr, it, res = fista(qp, qp["x0"], int(os.environ.get("REF_ITS", "200000")), tol=1e-11)
-        ref_q = flux(qp, xr)
-        print(f"{path}: {qp['m'].size} unknowns; reference {it} its, kkt {res:.1e} "
-              f"({time.perf_counter() - t0:.1f} s); |q_ref|_inf {np.abs(ref_q).max():.3f}")
-        e0 = float(np.abs(flux(qp, qp['x0']) - ref_q).max())
-        print(f"  warm start flux err {e0:.2e}")
-        # FISTA: iterations to each flux error
-        for target in (() if os.environ.get("FISTA", "1") == "0" else (1e-3, 1e-4, 1e-5)):
-            lo = 0
-            its = [5, 10, 20, 40, 80, 160, 320, 640, 1280, 2560, 5120, 10240, 20480]
-            found = None
-            for n_it in its:
-                x, _, _ = fista(qp, qp["x0"], n_it)
-                if float(np.abs(flux(qp, x) - ref_q).max()) <= target:
-                    found = n_it
-                    break
-            print(f"  FISTA to flux err {target:.0e}: <= {found} its (kkt then "
-                  f"{kkt(qp, x):.1e})")
-        t0 = time.perf_counter()
-        if os.environ.get("NEWTON", "1") == "0":
-            continue
-        newton(qp, qp["x0"], ref_q)
-        print(f"  newton {time.perf_counter() - t0:.1f} s")
-
-
-
+def newton(qp, x0, ref_q, outer=int(os.environ.get("OUTER", "12")), smooth=10, log=True):
+    return line_searched(qp, x0, ref_q, newton_direction, outer, smooth, "outer", log)
 
 
 def cg_counts(paths):
@@ -375,21 +347,7 @@ def pdas_direction(qp, x, c=None, eps=1e-8):
 
 
 def pdas(qp, x0, ref_q, outer=10, smooth=0, log=True):
-    x = project(qp, x0.copy())
-    hist = []
-    for o in range(outer):
-        if smooth:
-            x, _, _ = fista(qp, x, smooth)
-        d, n_act, n_free = pdas_direction(qp, x)
-        f0 = energy(qp, x)
-        x, t, f = line_search(qp, x, d, f0)
-        err = float(np.abs(flux(qp, x) - ref_q).max())
-        hist.append((o + 1, err, kkt(qp, x), t))
-        if log:
-            print(f"    pdas {o + 1}: flux err {err:.2e}, kkt {hist[-1][2]:.2e}, t {t:.3g}, "
-                  f"active {n_act}, free {n_free}", flush=True)
-    return x, hist
-
+    return line_searched(qp, x0, ref_q, pdas_direction, outer, smooth, "pdas", log)
 
 
 def lm(qp, x0, ref_q, outer=15, rho=1e-2, smooth=0, log=True):
@@ -419,7 +377,6 @@ def lm(qp, x0, ref_q, outer=15, rho=1e-2, smooth=0, log=True):
             print(f"    lm {o + 1}: flux err {err:.2e}, kkt {kkt(qp, x):.2e}, ratio {ratio:.2f}, "
                   f"rho {rho:.1e}", flush=True)
     return x, hist
-
 
 
 # ---- the primal (flux-space) semismooth Newton with Huber smoothing -------------------------
@@ -526,4 +483,4 @@ if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] in ("newton", "pdas", "lm", "primal"):
         compare(sys.argv[1], sys.argv[2:])
     else:
-        main(sys.argv[1:])
+        compare("newton", sys.argv[1:])

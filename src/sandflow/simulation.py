@@ -19,15 +19,15 @@ import numpy as np
 
 from . import __version__
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from .colliders import BoxCollider, MovingCollider
 from .export import write_exports, write_pvd
+from .grid import Grid
 from .output import atomic_write_bytes, write_frame, write_json
+from .particles import particle_mass, seed_box, seed_sphere
 # the names live in run_folder; LOG_NAME and SUMMARY_NAME stay importable from here
 from .run_folder import (CHECKPOINT_NAME, FRAME_SUFFIX, FRAMES_DIR, IMAGE_SUFFIX, LOG_NAME,
                          MOVIE_NAME, PLY_DIR, PLY_SUFFIX, PREVIEW_NAME, PVD_NAME, RENDER_DIR,
                          SUMMARY_NAME, TMP_PATTERN, VTK_DIR, VTP_SUFFIX)
-from .colliders import BoxCollider, MovingCollider
-from .grid import Grid
-from .particles import particle_mass, seed_box, seed_sphere
 from .scene import Scene, SceneError
 from .step import Model, State, StepStats, step, time_step
 
