@@ -128,7 +128,7 @@ def compile_warmup(dim: int, bodies: bool = False, steps: int = 3) -> float:
     compiled, or loaded from the cache, before anything is timed. Returns its wall time [s]."""
     from sandflow.scene import parse_scene
     from sandflow.simulation import build
-    from sandflow.step import step, time_step
+    from sandflow.solver.step import step, time_step
 
     n = 0.4
     data = {"domain": {"size": [n] * dim, "cell_size": 0.05}, "material": {"alpha": 0.5},
@@ -151,7 +151,7 @@ def run_steps(model, state, steps: int, warmup: int = 1, budget: float | None = 
     compilation or its loading from the cache, and the operators of the first region), then up
     to ``steps`` timed steps (fewer if ``budget`` seconds of timed stepping are spent, at least
     one). Returns the timings and solver statistics of the timed steps."""
-    from sandflow.step import step, time_step
+    from sandflow.solver.step import step, time_step
 
     def one():
         t0 = time.perf_counter()

@@ -27,7 +27,7 @@ import numpy as np    # noqa: E402
 from sandflow.scene import load_scene, parse_scene     # noqa: E402
 
 from sandflow.simulation import advance, build          # noqa: E402
-from sandflow.step import step, time_step        # noqa: E402
+from sandflow.solver.step import step, time_step        # noqa: E402
 
 SCENE = Path(__file__).resolve().parents[1] / "scenes" / "spheres_impact_2d.toml"
 CASES = {"2d": ("bodies_2d_spheres_impact", 0.15, 30), "3d": ("bodies_3d", 0.05, 10)}

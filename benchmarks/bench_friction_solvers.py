@@ -24,7 +24,7 @@ import _common as C
 import numpy as np
 
 from friction_qps import load
-from sandflow.qp_kernels import apgd_csr
+from sandflow.solver.qp_kernels import apgd_csr
 
 TARGETS = (1e-3, 1e-4, 1e-5)
 STEP_TOL = 1e-4

@@ -75,7 +75,7 @@ def reset_peak() -> bool:
 def worker(n: int, mode: str, factor: float, steps: int) -> dict:
     from sandflow.scene import parse_scene
     from sandflow.simulation import build
-    from sandflow.step import particles_to_grid, step, time_step
+    from sandflow.solver.step import particles_to_grid, step, time_step
 
     compile_s = C.compile_warmup(3)
     import gc

@@ -24,10 +24,10 @@ import time
 import sandflow  # noqa: F401  (first: it asks for single-threaded BLAS before NumPy loads)
 import numpy as np
 
-from sandflow import pressure as pressure_module
+from sandflow.solver import pressure as pressure_module
 from sandflow.scene import parse_scene
 from sandflow.simulation import build
-from sandflow.step import step, time_step
+from sandflow.solver.step import step, time_step
 
 SCENES = {
     2: {"domain": {"size": [2.56, 1.28], "cell_size": 0.01},

@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from sandflow.bodies import RigidBody
-from sandflow.render import Coloring, View3D, annotate, png_bytes
+from sandflow.solver.bodies import RigidBody
+from sandflow.view.render import Coloring, View3D, annotate, png_bytes
 
 
 def particles(n: int, rng) -> tuple[np.ndarray, np.ndarray]:

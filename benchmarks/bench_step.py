@@ -23,7 +23,7 @@ import numpy as np
 from sandflow.scene import parse_scene
 
 from sandflow.simulation import build
-from sandflow.step import step, time_step
+from sandflow.solver.step import step, time_step
 
 CASES = {
     "collapse_2d_256x128": {

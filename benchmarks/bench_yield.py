@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def run(scene: Path, yield_set: str, sim_time: float) -> dict:
     from sandflow.scene import load_scene
     from sandflow.simulation import build
-    from sandflow.step import step, time_step
+    from sandflow.solver.step import step, time_step
 
     sc = load_scene(scene, overrides=[f"material.yield={yield_set}"])
     model, state = build(sc)

@@ -91,7 +91,7 @@ def sandflow_scene(block, voxel, friction, density, per_cell, width_factor=3.0,
 def sandflow_worker(a) -> dict:
     from sandflow.scene import parse_scene
     from sandflow.simulation import build
-    from sandflow.step import step, time_step
+    from sandflow.solver.step import step, time_step
 
     compile_s = C.compile_warmup(3)
     data, center = sandflow_scene(a.block, a.voxel, a.friction, a.density, a.per_cell)

@@ -31,10 +31,10 @@ import sandflow  # noqa: F401  (first: it asks for single-threaded BLAS before N
 import numpy as np
 import scipy.sparse as sp
 
-from sandflow import friction as friction_module
+from sandflow.solver import friction as friction_module
 from sandflow.scene import parse_scene
 from sandflow.simulation import build
-from sandflow.step import step, time_step
+from sandflow.solver.step import step, time_step
 
 ROOT = Path(__file__).resolve().parent.parent
 

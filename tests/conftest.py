@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from sandflow.grid import Grid, SolidMask
+from sandflow.solver.grid import Grid, SolidMask
 
 
 def random_mask(shape, seed=0, solid_fraction=0.15):

@@ -11,7 +11,7 @@ import numpy as np
 from sandflow.scene import Scene, load_scene
 
 from sandflow.simulation import advance, build
-from sandflow.step import Model, State, particles_to_grid
+from sandflow.solver.step import Model, State, particles_to_grid
 
 SCENES = Path(__file__).resolve().parent / "scenes"
 

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from sandflow.config import Material, SolverSettings
+from sandflow.solver.config import Material, SolverSettings
 
 from . import repose
 from .friction_angle import pile_angle_3d, release_3d_free

@@ -14,7 +14,7 @@
 3. Grid-aligned slope without a staircase: a flat 10-cell layer on a (rough, 4x) floor under
    gravity tilted by theta; does the bulk below the top two rows move in 0.6 s?
 
-The variants patch ``sandflow.step`` / ``sandflow.friction`` internals; if those change shape
+The variants patch ``sandflow.solver.step`` / ``sandflow.solver.friction`` internals; if those change shape
 the variant reports itself as not run rather than measure something else.
 """
 from __future__ import annotations
@@ -58,9 +58,9 @@ SECTION = "why-friction-is-weak-friction_diagnosis"
 @contextlib.contextmanager
 def variant(name: str):
     """Patch the solver for a diagnostic variant (see VARIANTS) and restore it afterwards."""
-    import sandflow.friction as fr
-    import sandflow.step as st
-    from sandflow.grid import pad_axis, take
+    import sandflow.solver.friction as fr
+    import sandflow.solver.step as st
+    from sandflow.solver.grid import pad_axis, take
 
     saved = {"phi": st.SURFACE_PHI, "solve": st.solve_stresses, "edge": fr.edge_pressure,
              "bounds": fr.FrictionProblem.bounds}

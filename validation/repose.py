@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from sandflow.simulation import advance, build
-from sandflow.state import State
+from sandflow.solver.state import State
 
 from . import theory
 from .common import cell_centres, column_heights, scene, simulate
@@ -223,8 +223,8 @@ def stress_use(ctx, alpha=0.5, t_flow=0.25):
     params = {"alpha": alpha, "t": t_flow, "v": 2}
 
     def fn():
-        from sandflow.friction import edge_pressure
-        from sandflow.step import particles_to_grid
+        from sandflow.solver.friction import edge_pressure
+        from sandflow.solver.step import particles_to_grid
         sc = scene("repose_2d", [f"material.alpha={alpha}", "solver.flip_ratio=0",
                                  "material.yield=box"])      # the box's stresses (u, w)
         snaps = {}
@@ -525,7 +525,7 @@ def _section_both(out, ctx):
     L = ["## Angle of repose (2D)\n",
          "### Box and cone side by side\n",
          "Since commit 5c155e4 the default yield set is the cone (`[material] yield = \"cone\"`, "
-         "eq. 5.4 itself: sqrt(J2) <= mu p, mu = sqrt(3/2) alpha, `src/sandflow/friction_cone.py`); "
+         "eq. 5.4 itself: sqrt(J2) <= mu p, mu = sqrt(3/2) alpha, `src/sandflow/solver/friction_cone.py`); "
          "the box (`yield = \"box\"`, thesis eq. 5.15, |s_ij| <= alpha p) is kept for comparison. "
          "For the cone a pile's slope should lie in the band [atan(mu), asin(mu)]: a flowing "
          "layer arrests at atan(mu), no slope steeper than asin(mu) can stand (derivation below). "

@@ -32,7 +32,7 @@ import time
 
 import numpy as np
 
-from sandflow.config import PILE_ANGLE_TABLE_3D, SolverSettings
+from sandflow.solver.config import PILE_ANGLE_TABLE_3D, SolverSettings
 
 from .common import Run, column_heights, scene
 from .framework import fmt, run_record

@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, ".")
 from sandflow.simulation import advance, build  # noqa: E402
-from sandflow.state import State  # noqa: E402
+from sandflow.solver.state import State  # noqa: E402
 from validation.common import column_heights, scene  # noqa: E402
 
 ALPHA = float(os.environ.get("ALPHA", "0.3"))

@@ -28,8 +28,8 @@ import time
 
 import numpy as np
 
-import sandflow.step as st
-from sandflow.operators import divergence
+import sandflow.solver.step as st
+from sandflow.solver.operators import divergence
 
 SET = tuple(os.environ.get("SET", "").split())
 
@@ -38,7 +38,7 @@ def instrument(rec):
     """Wrap step.correct_density / step.solve_stresses to append one record per step."""
     cd0, ss0 = st.correct_density, st.solve_stresses
     cur = {"dx": 0.0}
-    import sandflow.density_correction as dens
+    import sandflow.solver.density_correction as dens
     pd0 = dens.DensityCorrection.particle_displacement
 
     def pd(self, pos, face_disp, max_cells):

@@ -3,7 +3,7 @@ import os, sys
 import numpy as np
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[2] / "tests" / "physics"))
 from helpers import make, run_to
-from sandflow.bodies import RigidBody
+from sandflow.solver.bodies import RigidBody
 dim = int(os.environ.get("DIM", 2)); bed = int(os.environ.get("BEDC", 2))
 h, D = (0.01, 8) if dim == 2 else (0.02, 3)
 L = 0.3 if dim == 2 else 0.24

@@ -46,7 +46,7 @@ def collapse(a, n, sets):
     sc, tau = lube.collapse_scene(a, L0, L0 / n, None, None, 9.81, tuple(sets))
     dts = []
     orig = sim.step
-    from sandflow.density_correction import DensityCorrection
+    from sandflow.solver.density_correction import DensityCorrection
     disp0 = DensityCorrection.particle_displacement
     acc = {"path": 0.0, "n": 0}
     rate = float(os.environ.get("DC_RATE", "0"))

@@ -67,7 +67,7 @@ sys.path.insert(0, "benchmarks")
 from bench_friction_solvers import fista as bench_fista  # noqa: E402
 from friction_qps import load  # noqa: E402
 
-from sandflow.qp_kernels import project_balls_into  # noqa: E402
+from sandflow.solver.qp_kernels import project_balls_into  # noqa: E402
 
 
 EPS = float(os.environ.get("EPS", "1e-8"))

@@ -2,7 +2,7 @@
 env: DIM H D(cells) RATIO ALPHA TS TE BED(cells) SOLVER(json) DROP(m)"""
 import sys, time, json, os
 import numpy as np
-from sandflow.bodies import RigidBody
+from sandflow.solver.bodies import RigidBody
 from sandflow.scene import parse_scene
 from sandflow.simulation import advance, build
 E = os.environ.get

@@ -2,11 +2,11 @@
 predicted sand change vs advection, push-out and the density correction (full-grid splats)."""
 import os
 import numpy as np
-import sandflow.step as S
-from sandflow.bodies import RigidBody
+import sandflow.solver.step as S
+from sandflow.solver.bodies import RigidBody
 from sandflow.scene import parse_scene
 from sandflow.simulation import advance, build
-from sandflow.operators import divergence
+from sandflow.solver.operators import divergence
 E = os.environ.get
 h = 0.025; D = float(E("D", 4)); ratio = float(E("RATIO", 4)); r = D * h / 2
 L = h * max(12, int(D + 8)); bed = 8 * h

@@ -17,7 +17,7 @@ import signal
 import sys
 from pathlib import Path
 
-from .run_folder import IMAGE_SUFFIX, MOVIE_NAME, PREVIEW_NAME, RENDER_DIR
+from .io.folder import IMAGE_SUFFIX, MOVIE_NAME, PREVIEW_NAME, RENDER_DIR
 
 
 class UsageError(Exception):
@@ -135,8 +135,8 @@ def _run(args) -> int:
 
 
 def _render(args) -> int:
-    from .output import RunError
-    from .render import render_run
+    from .io.frames import RunError
+    from .view.render import render_run
     if args.every < 1:
         raise UsageError(f"--every {args.every}: must be >= 1")
     try:
@@ -156,8 +156,8 @@ def _render(args) -> int:
 
 
 def _export(args) -> int:
-    from .export import export_run
-    from .output import RunError
+    from .io.export import export_run
+    from .io.frames import RunError
     try:
         paths = export_run(args.dir, args.formats)
     except RunError as exc:
@@ -168,7 +168,7 @@ def _export(args) -> int:
 
 
 def _preview(args) -> int:
-    from .preview import preview
+    from .view.preview import preview
     try:
         path = preview(args.dir)
     except FileNotFoundError as exc:

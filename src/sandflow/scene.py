@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .bodies import RigidBody
-from .colliders import BoxCollider, MovingCollider
-from .config import FLIP_BLENDS, CalibrationRangeError, Material, SolverSettings
+from .solver.bodies import RigidBody
+from .solver.colliders import BoxCollider, MovingCollider
+from .solver.config import FLIP_BLENDS, CalibrationRangeError, Material, SolverSettings
 
 SCHEMA_VERSION = 1
 MAX_CELLS = 50_000_000

@@ -18,18 +18,18 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from .colliders import BoxCollider, MovingCollider
-from .export import write_exports, write_pvd
-from .grid import Grid
-from .output import atomic_write_bytes, write_frame, write_json
-from .particles import particle_mass, seed_box, seed_sphere
+from .io.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from .solver.colliders import BoxCollider, MovingCollider
+from .io.export import write_exports, write_pvd
+from .solver.grid import Grid
+from .io.frames import atomic_write_bytes, write_frame, write_json
+from .solver.particles import particle_mass, seed_box, seed_sphere
 # the names live in run_folder; LOG_NAME and SUMMARY_NAME stay importable from here
-from .run_folder import (CHECKPOINT_NAME, FRAME_SUFFIX, FRAMES_DIR, IMAGE_SUFFIX, LOG_NAME,
+from .io.folder import (CHECKPOINT_NAME, FRAME_SUFFIX, FRAMES_DIR, IMAGE_SUFFIX, LOG_NAME,
                          MOVIE_NAME, PLY_DIR, PLY_SUFFIX, PREVIEW_NAME, PVD_NAME, RENDER_DIR,
                          SUMMARY_NAME, TMP_PATTERN, VTK_DIR, VTP_SUFFIX)
 from .scene import Scene, SceneError
-from .step import Model, State, StepStats, step, time_step
+from .solver.step import Model, State, StepStats, step, time_step
 
 
 def build(scene: Scene) -> tuple[Model, State]:

@@ -4,8 +4,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from sandflow.checkpoint import CheckpointError, _decode, _encode, load_checkpoint, save_checkpoint
-from sandflow.state import State
+from sandflow.io import checkpoint
+from sandflow.io.checkpoint import CheckpointError, _decode, _encode, load_checkpoint, save_checkpoint
+from sandflow.solver.state import State
 
 
 @dataclasses.dataclass
@@ -43,7 +44,12 @@ def test_state_round_trip_bitwise(tmp_path):
             assert a == b and type(a) is type(b), f.name
 
 
-def test_dataclasses_in_lists_restored_as_saved():
+@pytest.fixture
+def thing_allowed(monkeypatch):
+    monkeypatch.setitem(checkpoint.CHECKPOINT_TYPES, f"{__name__}:Thing", Thing)
+
+
+def test_dataclasses_in_lists_restored_as_saved(thing_allowed):
     things = [Thing("a", np.array([3.0, 4.0, 1e-3]), 0.25, 2), Thing("b", np.ones(3), -1.0)]
     arrays = {}
     kind = _encode(things, "bodies", arrays)
@@ -63,3 +69,37 @@ def test_damaged_checkpoint(tmp_path):
     (tmp_path / "checkpoint.npz").write_bytes(b"not a zip")
     with pytest.raises(CheckpointError, match="not a readable sandflow checkpoint"):
         load_checkpoint(tmp_path)
+
+
+def test_a_class_outside_the_table_is_neither_written_nor_imported(tmp_path):
+    with pytest.raises(TypeError, match="not in checkpoint.CHECKPOINT_TYPES"):
+        _encode([Thing("a", np.ones(3), 0.0)], "bodies", {})
+    # a crafted checkpoint naming a module to import: refused, the module is not loaded
+    import sys
+    st = State(x=np.zeros((1, 2)), v=np.zeros((1, 2)), m=np.ones(1))
+    save_checkpoint(tmp_path, 0, st, {})
+    path = tmp_path / "checkpoint.npz"
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    import json
+    meta = json.loads(arrays["meta"].tobytes().decode())
+    meta["fields"]["bodies"] = {"list": [{"class": "antigravity:geohash", "fields": {}}]}
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    np.savez(path, **arrays)
+    assert "antigravity" not in sys.modules
+    with pytest.raises(CheckpointError, match="not one a sandflow checkpoint holds"):
+        load_checkpoint(tmp_path)
+    assert "antigravity" not in sys.modules
+
+
+def test_a_body_written_under_the_old_module_name_resumes(tmp_path):
+    """Checkpoints written before the solver/ subpackage name ``sandflow.bodies:RigidBody``."""
+    from sandflow.solver.bodies import RigidBody
+    arrays = {}
+    fields = [f.name for f in dataclasses.fields(RigidBody)]
+    kind = {"class": "sandflow.bodies:RigidBody", "fields": {}}
+    for i, name in enumerate(fields):
+        arrays[f"b__0__{name}"] = np.asarray(float(i))
+        kind["fields"][name] = "float"
+    back = _decode({"list": [kind]}, "b", arrays)[0]
+    assert type(back) is RigidBody and [getattr(back, n) for n in fields] == list(map(float, range(len(fields))))

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from sandflow.cli import main
-from sandflow.export import ply_path, vtp_path, write_exports
-from sandflow.output import read_frame
+from sandflow.io.export import ply_path, vtp_path, write_exports
+from sandflow.io.frames import read_frame
 from sandflow.scene import load_scene
 from sandflow.simulation import run
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import sandflow.simulation as simulation
-from sandflow.checkpoint import load_checkpoint
+from sandflow.io.checkpoint import load_checkpoint
 from sandflow.cli import main
 
 from tinyrun import cli, cli_env, tiny_scene

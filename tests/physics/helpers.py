@@ -4,7 +4,7 @@ import numpy as np
 from sandflow.scene import parse_scene
 
 from sandflow.simulation import advance, build
-from sandflow.step import particles_to_grid
+from sandflow.solver.step import particles_to_grid
 
 
 def make(size, h, sand, alpha=0.5, solver=None, particles=None, gravity=None, end=1.0,

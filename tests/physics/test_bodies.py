@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from sandflow.bodies import RigidBody
+from sandflow.solver.bodies import RigidBody
 
 from .helpers import column_heights, make, run_to
 
@@ -269,7 +269,7 @@ def test_coupling_exchanges_equal_and_opposite_impulses(monkeypatch):
     rho h^(d+1) / dt) and the body's momentum change m dV (from phi_s f) sum to that of
     sum_f f, which vanishes (internal stresses, no wall touched): the exchange itself conserves
     linear momentum to rounding, whatever the QPs' residuals."""
-    import sandflow.step as S
+    import sandflow.solver.step as S
     model, state, body = _impact()
     seen = []
     solve = S.solve_stresses
@@ -299,7 +299,7 @@ def test_push_out_conserves_momentum(d):
     """Grains found inside a moving, spinning body are put on its surface with their inward
     relative velocity removed; the body takes the opposite impulse, so linear and angular
     momentum (about the origin) of grains plus body are unchanged (to rounding)."""
-    from sandflow.bodies import push_particles_out
+    from sandflow.solver.bodies import push_particles_out
     rng = np.random.default_rng(0)
     omega = 3.0 if d == 2 else np.array([1.0, -2.0, 0.5])
     body = RigidBody("box", 2.0, np.full(d, 0.5), np.r_[1.0, -0.5, 0.3][:d],
@@ -416,7 +416,7 @@ def test_a_tilted_box_dropped_on_a_static_collider_lands_flat_on_it():
     within 0.1 s; 1.3-1.8 mm/s on the frictionless contact). Before the wall
     contact (9108726) it was 0.16 cell inside it at 0.4 s, tilted by 0.034 rad (0.54 cell at
     the impact; an 8x dense one 0.30 cell at the impact, 0.004 cell at 0.4 s)."""
-    from sandflow.bodies import wall_contacts
+    from sandflow.solver.bodies import wall_contacts
     from sandflow.scene import parse_scene
     from sandflow.simulation import build
     data = {"domain": {"size": [0.3, 0.3], "cell_size": H},
@@ -537,7 +537,7 @@ def test_wall_contact_friction_cone(mu, slips):
     mu = 0.1: it slides on, the friction impulse at its bound mu m x 1 m/s and opposite to the
     slip (the centre loses 0.1 m/s, its direction kept: a round cone, not a box); mu = 1: the
     contact point sticks, and the sphere rolls at 5/7 of the speed (I = 2/5 m r^2)."""
-    from sandflow.bodies import resolve_wall_contact
+    from sandflow.solver.bodies import resolve_wall_contact
     r = 0.05
     body = RigidBody("sphere", 3.0, np.array([0.5, 0.5, r]), np.array([0.3, 0.3, -1.0]),
                      radius=r)
@@ -567,7 +567,7 @@ def test_wall_contact_solver_gives_symmetric_contacts_equal_impulses():
     but each point's friction was its stopping impulse -K^-1 u_t (K = T_i M^-1 T_i^T, not
     isotropic off the centre) projected radially onto the disc: 3.8 and 5.2 deg to either side
     of opposite the slip, the body's heading turned by 0.1 deg."""
-    from sandflow.bodies import _contact_impulses, _point_row, _tangents
+    from sandflow.solver.bodies import _contact_impulses, _point_row, _tangents
     centre = RigidBody("sphere", 2.0, np.zeros(3), np.zeros(3), radius=0.1)   # rows about 0
     minv = np.diag(1 / np.array([2.0, 2.0, 2.0, 0.01, 0.01, 0.02]))
     a, n = 0.05, np.array([0.0, 0.0, 1.0])
@@ -598,7 +598,7 @@ def test_a_box_sliding_on_its_corners_keeps_its_heading_and_does_not_spin():
     1.010x on the diagonal, but +2.3 deg / 0.41 rad/s / 1.029x along (3, 2) and -3.6 deg /
     0.47 rad/s / 1.069x turned (each corner's friction was projected radially in the metric of
     its own, anisotropic, inverse mass matrix, not opposite to its slip)."""
-    from sandflow.bodies import resolve_wall_contact
+    from sandflow.solver.bodies import resolve_wall_contact
     half, mu, v0, dt = np.array([0.03, 0.03, 0.015]), 0.5, 0.5, 1e-3
     expected = v0**2 / (2 * mu * 9.81)
     for heading, turn in [(np.pi / 4, 0.0), (np.arctan2(2, 3), 0.0), (0.0, 0.4)]:

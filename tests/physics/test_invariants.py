@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from sandflow.step import particles_to_grid
+from sandflow.solver.step import particles_to_grid
 
 from .helpers import make, run_to
 
@@ -134,7 +134,7 @@ def test_collapse_throws_no_grains_up_at_frame_boundaries():
     last two steps before a boundary equal. Measured now: it only falls (0.392 ... 0.251 m)."""
     from sandflow.scene import load_scene
     from sandflow.simulation import build
-    from sandflow.step import step, time_step
+    from sandflow.solver.step import step, time_step
     model, state = build(load_scene("scenes/collapse_2d.toml"))
     h = model.grid.cell_size
     tops = []
@@ -148,7 +148,7 @@ def test_collapse_throws_no_grains_up_at_frame_boundaries():
 def test_time_step_leaves_no_sliver_before_a_frame():
     """Between 1.05 and 2 CFL steps before a boundary, the step is half of what remains; within
     5% of one step, the step reaches the boundary; otherwise the CFL step."""
-    from sandflow.step import time_step
+    from sandflow.solver.step import time_step
     model, state = make((0.2, 0.2), 0.01, [{"shape": "box", "min": [0.0, 0.0], "max": [0.1, 0.1]}])
     state.v[:] = [1.0, 0.0]
     full = time_step(model, state, 1.0)

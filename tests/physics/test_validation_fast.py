@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from sandflow.config import Material
+from sandflow.solver.config import Material
 from sandflow.scene import parse_scene
 from sandflow.simulation import build
 
@@ -151,7 +151,7 @@ def test_collapse_runout_and_height_a2():
 def _impact_depth_2d(ratio, speed, end=0.2):
     """validation/uehara2003_impact.py in 2D and small: a disc 6 cells across hits a bed
     24 x 12 cells at ``speed``; the depth [m] of its bottom below the initial surface at ``end``."""
-    from sandflow.bodies import RigidBody
+    from sandflow.solver.bodies import RigidBody
 
     r, bed = 0.03, 0.12
     model, state = make((0.24, 0.2), H, [{"shape": "box", "min": [0, 0], "max": [0.24, bed]}],

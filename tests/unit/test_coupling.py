@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from sandflow.bodies import RigidBody
-from sandflow.coupling import Coupling
-from sandflow.grid import Grid, SolidMask
+from sandflow.solver.bodies import RigidBody
+from sandflow.solver.coupling import Coupling
+from sandflow.solver.grid import Grid, SolidMask
 
 
 def _case(d):
@@ -46,7 +46,7 @@ def test_B_adjoint_and_K_symmetric(d):
 
 def test_body_flux_of_translation_only_at_surface():
     """A translating body's volume-fraction flux has no divergence deep inside it."""
-    from sandflow.operators import divergence
+    from sandflow.solver.operators import divergence
     grid = Grid((30, 24), 0.05)
     body = RigidBody("box", 2.0, np.array([0.75, 0.6]), np.zeros(2), half=np.array([0.4, 0.25]),
                      orientation=0.2)
@@ -62,8 +62,8 @@ def test_body_flux_of_translation_only_at_surface():
 
 
 def _problems(c):
-    from sandflow.friction import FrictionProblem
-    from sandflow.pressure import PressureProblem
+    from sandflow.solver.friction import FrictionProblem
+    from sandflow.solver.pressure import PressureProblem
     return [(PressureProblem(c.mask), "grad", "grad_adjoint", "norm_A", "p", c.pressure_extra),
             (FrictionProblem(c.mask), "div", "div_adjoint", "lipschitz", "s", c.friction_extra)]
 
@@ -72,8 +72,8 @@ def _problems(c):
 def test_face_rows_are_the_rows_of_D(d):
     """face_rows reproduces D1 (with and without wall unknowns) and D2 B on every face, with
     static solid cells in the grid."""
-    from sandflow.friction import FrictionProblem
-    from sandflow.pressure import PressureProblem
+    from sandflow.solver.friction import FrictionProblem
+    from sandflow.solver.pressure import PressureProblem
     rng = np.random.default_rng(5)
     grid = Grid((7, 5) if d == 2 else (5, 4, 6), 0.1)
     mask = SolidMask(grid, rng.random(grid.shape) < 0.2)
@@ -148,7 +148,7 @@ def test_inert_unknowns_are_those_inside_bodies():
     """CoupledTerm.inert marks the friction unknowns whose faces a body covers (nearly) fully:
     every cell unknown with all four faces covered (W = 0) is inert, none with a face of sand
     share W >= 0.1 is, and there are inert edge unknowns too."""
-    from sandflow.friction import FrictionProblem
+    from sandflow.solver.friction import FrictionProblem
     grid = Grid((30, 24), 0.05)
     body = RigidBody("box", 2.0, np.array([0.75, 0.6]), np.zeros(2), half=np.array([0.4, 0.25]),
                      orientation=0.2)
@@ -168,7 +168,7 @@ def test_inert_diagonal_triples_are_whole_in_3d():
     """3D: a cell's three diagonal unknowns form one feasible set (sum 0, |s_ii| <= m; the
     projector reads the bound from the first block), so they are inert together or not at all,
     and some are inert inside the box of ``_case``'s larger sibling."""
-    from sandflow.friction import FrictionProblem
+    from sandflow.solver.friction import FrictionProblem
     grid = Grid((14, 12, 12), 0.05)
     body = RigidBody("box", 2.0, np.array([0.35, 0.3, 0.3]), np.zeros(3),
                      half=np.array([0.22, 0.18, 0.2]), orientation=np.array([0.9, 0.1, 0.3, 0.2]))
@@ -180,7 +180,7 @@ def test_inert_diagonal_triples_are_whole_in_3d():
 
 
 def test_lattice_is_the_meshgrid_stack():
-    from sandflow.coupling import _lattice
+    from sandflow.solver.coupling import _lattice
     for axes in ([np.arange(3.0), np.arange(4.0) + 0.5],
                  [np.arange(2), np.arange(3, 6), np.arange(4)]):
         ref = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(axes))
@@ -192,7 +192,7 @@ def test_compiled_coupled_pressure_solve_matches_mprgp(d):
     """``PressureProblem.solve_compiled`` with a coupling term takes the steps of ``qp.mprgp`` on
     A1 + D^T E D (``solve_python`` with the term's ``apply_into``): same iterations, matvecs
     and solution, with and without the inexact stop."""
-    from sandflow.pressure import PressureProblem
+    from sandflow.solver.pressure import PressureProblem
     c = _case(d)
     prob = PressureProblem(c.mask)
     term = c.term(prob, "p")

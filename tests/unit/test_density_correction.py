@@ -1,10 +1,10 @@
 """Density correction (method text eq. 5.14) next to rigid bodies."""
 import numpy as np
 
-from sandflow.bodies import RigidBody
-from sandflow.coupling import Coupling
-from sandflow.density_correction import DensityCorrection, occupied
-from sandflow.grid import Grid, SolidMask
+from sandflow.solver.bodies import RigidBody
+from sandflow.solver.coupling import Coupling
+from sandflow.solver.density_correction import DensityCorrection, occupied
+from sandflow.solver.grid import Grid, SolidMask
 
 
 def test_occupied_counts_the_body_and_tolerates_smeared_overlap():
@@ -73,7 +73,7 @@ def _packed_blob(solver=None, gravity=(0.0, -9.81), factor=1.15, jitter=0.25):
 
 
 def _correct(model, state):
-    from sandflow.step import StepStats, correct_density, particles_to_grid
+    from sandflow.solver.step import StepStats, correct_density, particles_to_grid
     region = model.region(state)
     fields = particles_to_grid(model, state, region)
     stats = StepStats()
@@ -87,7 +87,7 @@ def test_passes_converge_to_density_tol_where_one_pass_does_not():
     after the first, end at phi <= 1 + density_tol before their cap (measured: 6 passes), and
     StepStats reports the over-fill left and the passes taken. 4 passes (the default) get within
     a few times the tolerance (measured 0.0029)."""
-    from sandflow.step import particles_to_grid
+    from sandflow.solver.step import particles_to_grid
     model, state = _packed_blob({"density_passes": 1})
     stats1, _, _ = _correct(model, state)
     assert stats1.max_phi > 1.2 and stats1.density_passes == 1
@@ -137,7 +137,7 @@ def test_pressure_does_not_turn_leftover_overfill_into_a_rebound():
     """Without gravity, at rest, and with the correction off, the pressure QP expanded the
     over-full blob within one step (b1 = 1 - phi as before, pressure_overfill large); capped at
     1 + pressure_overfill it leaves the sand at rest but for that much over-fill (h/dt each)."""
-    from sandflow.step import step
+    from sandflow.solver.step import step
     speeds = {}
     for cap in (100.0, 1e-3):
         model, state = _packed_blob({"density_correction": False, "pressure_overfill": cap,

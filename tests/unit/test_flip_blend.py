@@ -7,10 +7,10 @@ import tomllib
 import numpy as np
 import pytest
 
-from sandflow.config import SolverSettings
+from sandflow.solver.config import SolverSettings
 from sandflow.scene import parse_scene
 from sandflow.simulation import build
-from sandflow.step import step
+from sandflow.solver.step import step
 
 SCENE = """
 [domain]

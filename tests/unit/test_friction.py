@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from sandflow.friction import edge_pressure, project_traceless_box
-from sandflow.grid import Grid, SolidMask
+from sandflow.solver.friction import edge_pressure, project_traceless_box
+from sandflow.solver.grid import Grid, SolidMask
 
 
 def test_traceless_projection_matches_reference():
@@ -39,7 +39,7 @@ def test_edge_pressure_uses_wall_normal_stress():
 
 def _friction_case(shape, seed):
     """A friction QP on a grid with solid cells, loaded in part of it (the rest has p = 0)."""
-    from sandflow.friction import FrictionProblem
+    from sandflow.solver.friction import FrictionProblem
     grid = Grid(shape, 0.1)
     solid = np.zeros(shape, bool)
     solid[0] = True
@@ -62,7 +62,7 @@ def test_stress_div_matrix_is_the_operator():
         assert np.allclose(fp.matrix @ v, faces, rtol=0, atol=1e-12)
         assert np.allclose(fp.matrix.T @ (fp.matrix @ v), fp.apply_A(v), rtol=0, atol=1e-12)
         # the operator on a support: products and adjoint are the restrictions
-        from sandflow.friction import SupportOperator
+        from sandflow.solver.friction import SupportOperator
         support = np.flatnonzero(np.random.default_rng(2).random(v.size) < 0.3)
         op = SupportOperator(fp.matrix, support)
         w = np.zeros_like(v)
@@ -74,7 +74,7 @@ def test_stress_div_matrix_is_the_operator():
 
 def test_solve_on_support_equals_solve_over_all_unknowns(monkeypatch):
     """Unknowns of bound 0 are 0 at every feasible point: dropping them changes nothing."""
-    import sandflow.friction as friction
+    import sandflow.solver.friction as friction
     monkeypatch.setattr(friction, "SUPPORT_FRACTION_MAX", {2: 1.0, 3: 1.0})   # always on it
     for shape in [(9, 7), (6, 5, 7)]:
         fp, p, p_wall, q_p = _friction_case(shape, 2)
@@ -116,8 +116,8 @@ def test_traceless_projection_of_clipped_triples():
 def test_compiled_support_loop_matches_apgd():
     """``SupportOperator.solve`` (the whole FISTA loop compiled) takes the iterates of
     ``qp.apgd`` with the same operator, projection and step: same iterations and solution."""
-    from sandflow.friction import SupportOperator
-    from sandflow.qp import apgd
+    from sandflow.solver.friction import SupportOperator
+    from sandflow.solver.qp import apgd
     for shape in [(9, 7), (6, 5, 7)]:
         fp, p, p_wall, q_p = _friction_case(shape, 4)
         m = fp.bounds(0.5, p, p_wall)
@@ -171,11 +171,11 @@ def _captured_coupled_qps(d, yield_set="box"):
     with a dense sphere half sunk in a sand bed, alpha = 0.5: the coupled solves of the
     staggered passes, inexact (rtol > 0) and final (the first has no load yet: p = 0), with the
     box or the cone (``friction_cone``) yield set."""
-    from sandflow.bodies import RigidBody
-    from sandflow.friction import FrictionProblem
+    from sandflow.solver.bodies import RigidBody
+    from sandflow.solver.friction import FrictionProblem
     from sandflow.scene import parse_scene
     from sandflow.simulation import build
-    from sandflow.step import step, time_step
+    from sandflow.solver.step import step, time_step
     h, r = 0.01, 0.025
     size = (0.16, 0.1) if d == 2 else (0.1, 0.1, 0.1)
     bed = 0.05
@@ -226,7 +226,7 @@ def test_compiled_coupled_friction_solve_matches_apgd(d, yield_set, monkeypatch)
     FISTA loop in ``qp_kernels.apgd_friction``) takes the iterates of the Python ``qp.apgd`` on
     A2 + D^T E D (``compiled=False``): same iterations, matvecs, residual and solution, on the
     QPs a step of a scene with a body in sand poses (inexact and final passes)."""
-    import sandflow.friction as friction
+    import sandflow.solver.friction as friction
     # the first pass has p = 0 (no load, nothing to solve): left out
     calls = [c for c in _captured_coupled_qps(d, yield_set) if c[3].any()]
     assert len(calls) >= 4
@@ -262,8 +262,8 @@ def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, yie
     the same iterates to
     rounding (same iterations, solution, residual and fluxes), on the QPs of a scene with a
     body in sand."""
-    import sandflow.friction as friction
-    from sandflow.operator_kernels import coupled_apply
+    import sandflow.solver.friction as friction
+    from sandflow.solver.operator_kernels import coupled_apply
     calls = [c for c in _captured_coupled_qps(d, yield_set) if c[3].any()]    # (as it runs)
     assert len(calls) >= 4
     monkeypatch.setattr(friction, "SUPPORT_FRACTION_MAX", {2: 1.0, 3: 1.0})   # always on it

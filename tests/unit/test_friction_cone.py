@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from sandflow.friction_cone import ConeFrictionProblem, interior_edges, surface_load
-from sandflow.grid import Grid, SolidMask
-from sandflow.qp_kernels import project_balls_into
+from sandflow.solver.friction_cone import ConeFrictionProblem, interior_edges, surface_load
+from sandflow.solver.grid import Grid, SolidMask
+from sandflow.solver.qp_kernels import project_balls_into
 
 
 def _case(shape, seed=0, walls_loaded=True):
@@ -158,7 +158,7 @@ def test_cone_solve_matches_clarabel(shape, support, monkeypatch):
     """The FISTA solve (on the support by CSR, or over all unknowns by the stencil) reaches the
     conic solver's optimum: the same objective and the same face flux (unique: the objective is
     strictly convex in G v), feasible, and the KKT conditions hold per ball."""
-    from sandflow import friction
+    from sandflow.solver import friction
     monkeypatch.setitem(friction.SUPPORT_FRACTION_MAX, len(shape), 1.0 if support else 0.0)
     cp, p, p_wall, q_p = _case(shape)
     alpha = 0.4

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from sandflow.friction import FrictionProblem
-from sandflow.grid import Grid, SolidMask
-from sandflow.operator_kernels import CLOSED, INTERIOR, WALL_MINUS, WALL_PLUS, face_classes
-from sandflow.pressure import PressureProblem
+from sandflow.solver.friction import FrictionProblem
+from sandflow.solver.grid import Grid, SolidMask
+from sandflow.solver.operator_kernels import CLOSED, INTERIOR, WALL_MINUS, WALL_PLUS, face_classes
+from sandflow.solver.pressure import PressureProblem
 
 
 def _masks():

@@ -1,8 +1,8 @@
-"""The package's import structure (issue 15): no import circles among sandflow's modules, the
-method does not import the scene format, the run folder, the pictures or the CLI, parsing a
-scene does not import the solver or Numba (``render`` and ``preview`` read a run's scene record
-through it), no module imports another's private (underscore) names, and the run folder's file
-and folder names are written out only in ``run_folder``."""
+"""The package's import structure (issue 15): floors that import only downwards (the method in
+``solver/``, the scene format, the run folder in ``io/``, the run and the pictures in ``view/``, the
+CLI), hence no import circles; parsing a scene does not import the solver or Numba (``render`` and
+``preview`` read a run's scene record through it), no module imports another's private
+(underscore) names, and the run folder's file and folder names are written out only in ``io/folder``."""
 from __future__ import annotations
 
 import ast
@@ -14,45 +14,76 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / "src" / "sandflow"
 
-METHOD = {"bodies", "colliders", "config", "coupling", "density_correction", "friction",
-          "friction_cone", "grid", "operator_kernels", "operators", "packing", "particles",
-          "pressure", "qp", "qp_kernels", "region", "state", "step", "transfer"}
-"""The method's modules: the physics, its solvers and its data (no disk, no TOML)."""
+LAYERS = {"solver": 0, "scene": 1, "io": 2, "simulation": 3, "view": 3, "cli": 4}
+"""The floors of the house, each importing only from lower floors or its own subpackage: the
+method (``solver/``: physics, solvers and their data; no disk, no TOML), the scene format, the
+run folder (``io/``), the run itself and the pictures (``view/``), the command line."""
 
-OUTSIDE_THE_METHOD = {"scene", "simulation", "cli", "output", "checkpoint", "export", "render",
-                      "preview", "run_folder", "run_record"}
+
+def _modules() -> list[str]:
+    """Every module of the package by its dotted name below ``sandflow`` (``solver.step``)."""
+    out = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = path.relative_to(PACKAGE).with_suffix("").parts
+        if parts[-1] != "__init__":
+            out.append(".".join(parts))
+    return out
+
+
+def _path(module: str) -> Path:
+    return PACKAGE.joinpath(*module.split(".")).with_suffix(".py")
+
+
+def _resolve(parts: list[str], modules: set[str]) -> str | None:
+    """The module a dotted import reaches (the longest prefix that is a module)."""
+    for n in range(len(parts), 0, -1):
+        name = ".".join(parts[:n])
+        if name in modules:
+            return name
+    return None
 
 
 def _imports(module: str) -> set[str]:
     """The sandflow modules ``module`` imports, at any depth of its code (``from .x import``,
-    ``from . import x``, ``from sandflow.x import``, ``import sandflow.x``)."""
-    tree = ast.parse((PACKAGE / f"{module}.py").read_text())
+    ``from ..solver import x``, ``from sandflow.x import``, ``import sandflow.x``)."""
+    modules = set(_modules())
+    package = module.split(".")[:-1]
+    tree = ast.parse(_path(module).read_text())
     out = set()
     for node in ast.walk(tree):
+        targets = []
         if isinstance(node, ast.ImportFrom):
-            if node.level == 1 and node.module:
-                out.add(node.module.split(".")[0])
-            elif node.level == 1:
-                out.update(a.name for a in node.names)
-            elif node.module and node.module.startswith("sandflow."):
-                out.add(node.module.split(".")[1])
-            elif node.module == "sandflow":
-                out.update(a.name for a in node.names)
-        elif isinstance(node, ast.Import):
+            if node.level:
+                base = package[:len(package) - (node.level - 1)]
+            elif (node.module or "").split(".")[0] == "sandflow":
+                base = []
+            else:
+                continue
+            mod = (node.module or "").split(".")
+            if node.level == 0:
+                mod = mod[1:]
+            mod = [m for m in mod if m]
             for a in node.names:
-                if a.name.startswith("sandflow."):
-                    out.add(a.name.split(".")[1])
-    modules = {p.stem for p in PACKAGE.glob("*.py")}
-    return (out & modules) - {module, "__init__"}
+                targets.append(base + mod + [a.name])
+        elif isinstance(node, ast.Import):
+            targets = [a.name.split(".")[1:] for a in node.names if a.name.startswith("sandflow.")]
+        for parts in targets:
+            found = _resolve(parts, modules)
+            if found:
+                out.add(found)
+    return out - {module}
 
 
 def _graph() -> dict[str, set[str]]:
-    return {p.stem: _imports(p.stem) for p in PACKAGE.glob("*.py") if p.stem != "__init__"}
+    return {m: _imports(m) for m in _modules()}
 
 
-def test_the_method_list_names_real_modules():
-    modules = {p.stem for p in PACKAGE.glob("*.py")}
-    assert METHOD <= modules and OUTSIDE_THE_METHOD <= modules
+def _floor(module: str) -> str:
+    return module.split(".")[0]
+
+
+def test_every_module_lies_on_a_floor():
+    assert {_floor(m) for m in _modules()} == set(LAYERS)
 
 
 def test_no_import_circles():
@@ -77,11 +108,21 @@ def test_no_import_circles():
             visit(node)
 
 
+def test_each_floor_imports_only_from_below_or_its_own_subpackage():
+    wrong = []
+    for module, imported in _graph().items():
+        for other in imported:
+            same = _floor(other) == _floor(module)
+            if not same and LAYERS[_floor(other)] >= LAYERS[_floor(module)]:
+                wrong.append(f"sandflow.{module} imports sandflow.{other}")
+    assert not wrong, "; ".join(sorted(wrong))
+
+
 def test_the_method_imports_nothing_outside_it():
-    graph = _graph()
-    for module in sorted(METHOD):
-        wrong = graph[module] & OUTSIDE_THE_METHOD
-        assert not wrong, f"sandflow.{module} imports {sorted(wrong)}"
+    for module, imported in _graph().items():
+        if _floor(module) == "solver":
+            wrong = {m for m in imported if _floor(m) != "solver"}
+            assert not wrong, f"sandflow.{module} imports {sorted(wrong)}"
 
 
 def test_parsing_a_scene_imports_neither_the_solver_nor_numba():
@@ -94,13 +135,14 @@ def test_parsing_a_scene_imports_neither_the_solver_nor_numba():
                          timeout=120, check=True).stdout.split("\n")
     loaded = set(out[0].split())
     assert out[1] == "False", f"numba imported by the scene parser (with {sorted(loaded)})"
-    assert not loaded & {"step", "region", "friction", "pressure", "qp_kernels", "operator_kernels"}
+    assert not loaded & {"solver." + m for m in ("step", "region", "friction", "friction_cone",
+                                                 "pressure", "qp_kernels", "operator_kernels")}
 
 
 def test_the_compiled_solver_loops_import_no_physics_module():
     # qp_kernels holds the QP loops; the products they call live in operator_kernels (the bodies'
     # coupling term included), not in the physics modules that build them
-    assert _imports("qp_kernels") <= {"operator_kernels"}
+    assert _imports("solver.qp_kernels") <= {"solver.operator_kernels"}
 
 
 def _sandflow_module(node: ast.ImportFrom) -> bool:
@@ -112,9 +154,9 @@ def test_no_module_imports_a_private_name_of_another():
     # ``from .x import _y`` (or ``from sandflow.x import _y``), and ``x._y`` on a sandflow
     # module bound by ``from . import x`` / ``import sandflow.x as x``: a name another module
     # needs loses its underscore (tests may still reach private names)
-    modules = {p.stem for p in PACKAGE.glob("*.py")}
+    modules = {m.split(".")[-1] for m in _modules()} | set(LAYERS)
     wrong = []
-    for path in sorted(PACKAGE.glob("*.py")):
+    for path in sorted(PACKAGE.rglob("*.py")):
         tree = ast.parse(path.read_text())
         bound = set()                   # local names of sandflow modules
         for node in ast.walk(tree):
@@ -123,7 +165,7 @@ def test_no_module_imports_a_private_name_of_another():
                     if a.name.startswith("_") and not a.name.startswith("__"):
                         wrong.append(f"{path.stem}:{node.lineno} imports {a.name} from "
                                      f"{'.' * node.level}{node.module or ''}")
-                    if a.name in modules and node.module in (None, "sandflow"):
+                    if a.name in modules:
                         bound.add(a.asname or a.name)
             elif isinstance(node, ast.Import):
                 for a in node.names:
@@ -138,8 +180,8 @@ def test_no_module_imports_a_private_name_of_another():
 
 
 def _run_folder_names() -> dict[str, str]:
-    """run_folder's constants (NAME: value), read from its source."""
-    tree = ast.parse((PACKAGE / "run_folder.py").read_text())
+    """io.folder's constants (NAME: value), read from its source."""
+    tree = ast.parse(_path("io.folder").read_text())
     out = {}
     for node in tree.body:
         if (isinstance(node, ast.Assign) and len(node.targets) == 1
@@ -150,10 +192,10 @@ def _run_folder_names() -> dict[str, str]:
 
 
 def test_the_run_folder_imports_nothing_from_sandflow():
-    assert _imports("run_folder") == set()
+    assert _imports("io.folder") == set()
 
 
-def test_the_run_folder_names_are_written_out_only_in_run_folder():
+def test_the_run_folder_names_are_written_out_only_in_io_folder():
     # every file and folder name of a run folder (docs/output-format.md) is a constant of
     # run_folder; elsewhere no string (docstrings aside) equals one (or a suffix's glob,
     # "*.npz"), and none holds a file name (e.g. a help text "DIR/movie.mp4"). PLY_DIR, VTK_DIR and RENDER_DIR are left out of
@@ -167,8 +209,8 @@ def test_the_run_folder_names_are_written_out_only_in_run_folder():
     files = {v for k, v in names.items() if k.endswith("_NAME")}
     literals = set(names.values()) | {"*" + v for k, v in names.items() if k.endswith("_SUFFIX")}
     wrong = []
-    for path in sorted(PACKAGE.glob("*.py")):
-        if path.stem == "run_folder":
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if path == _path("io.folder"):
             continue
         tree = ast.parse(path.read_text())
         prose = {id(n.value) for n in ast.walk(tree)          # docstrings, bare strings
@@ -178,4 +220,4 @@ def test_the_run_folder_names_are_written_out_only_in_run_folder():
                     and id(node) not in prose):
                 if node.value in literals or any(f in node.value for f in files):
                     wrong.append(f"{path.stem}:{node.lineno} {node.value!r}")
-    assert not wrong, "run-folder names outside run_folder.py: " + "; ".join(wrong)
+    assert not wrong, "run-folder names outside io/folder.py: " + "; ".join(wrong)

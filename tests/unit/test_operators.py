@@ -1,9 +1,9 @@
 """D1, D2 and their adjoints on MAC grids with random solid cells (2D and 3D)."""
 import numpy as np
 
-from sandflow.friction import FrictionProblem
-from sandflow.operators import divergence, grad, grad_adjoint, stress_div, stress_div_adjoint
-from sandflow.pressure import PressureProblem
+from sandflow.solver.friction import FrictionProblem
+from sandflow.solver.operators import divergence, grad, grad_adjoint, stress_div, stress_div_adjoint
+from sandflow.solver.pressure import PressureProblem
 
 
 def _faces(grid, rng):
@@ -64,7 +64,7 @@ def test_norm_bounds_hold(mask):
 
 
 def test_divergence_counts_wall_and_interior_faces():
-    from sandflow.grid import Grid, SolidMask
+    from sandflow.solver.grid import Grid, SolidMask
     grid = Grid((4, 3), 1.0)
     mask = SolidMask(grid)
     q = [np.ones(grid.face_shape(0)), np.zeros(grid.face_shape(1))]
@@ -78,7 +78,7 @@ def test_divergence_counts_wall_and_interior_faces():
 
 
 def test_wall_faces_classified():
-    from sandflow.grid import Grid, SolidMask
+    from sandflow.solver.grid import Grid, SolidMask
     grid = Grid((4, 3), 1.0)
     solid = np.zeros(grid.shape, bool)
     solid[2, 1] = True

@@ -3,9 +3,9 @@ import json
 
 import numpy as np
 
-from sandflow.bodies import RigidBody
-from sandflow.output import read_frame, write_frame
-from sandflow.preview import _frame_outlines, _scene_drawing, outlines, preview
+from sandflow.solver.bodies import RigidBody
+from sandflow.io.frames import read_frame, write_frame
+from sandflow.view.preview import _frame_outlines, _scene_drawing, outlines, preview
 
 
 def test_outlines_of_a_sphere_and_a_turned_box():

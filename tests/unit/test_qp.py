@@ -1,11 +1,11 @@
-"""Tests of sandflow.qp (MPRGP and restarted FISTA) against scipy references and the KKT conditions."""
+"""Tests of sandflow.solver.qp (MPRGP and restarted FISTA) against scipy references and the KKT conditions."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from scipy.optimize import lsq_linear, minimize
 
-from sandflow.qp import BoxProjector, QPResult, apgd, mprgp, natural_residual
+from sandflow.solver.qp import BoxProjector, QPResult, apgd, mprgp, natural_residual
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -336,8 +336,8 @@ def test_compiled_pressure_mprgp_matches_mprgp():
     ``qp.mprgp`` on the same problem (over the variable entries, ``solve_python``): same
     iterations, matvecs and solution (2D, 3D, with and without wall unknowns, from a warm start
     and inexact); and leaving the fixed entries out gives the solution of the full problem."""
-    from sandflow.grid import Grid, SolidMask
-    from sandflow.pressure import PressureProblem
+    from sandflow.solver.grid import Grid, SolidMask
+    from sandflow.solver.pressure import PressureProblem
     rng = np.random.default_rng(11)
     for shape in [(14, 9), (7, 6, 5)]:
         grid = Grid(shape, 0.1)

@@ -7,7 +7,7 @@ import pytest
 from PIL import Image
 
 from sandflow.cli import main
-from sandflow.render import (BACKGROUND, COLLIDER_RGB, Camera, Coloring, View2D, View3D,
+from sandflow.view.render import (BACKGROUND, COLLIDER_RGB, Camera, Coloring, View2D, View3D,
                              ambient_occlusion)
 from sandflow.scene import parse_scene
 from sandflow.simulation import run

@@ -6,12 +6,12 @@ from types import SimpleNamespace
 import numpy as np
 from PIL import Image
 
-from sandflow.bodies import RigidBody
-from sandflow.colliders import BoxCollider
-from sandflow.output import write_frame
-from sandflow.render import (BACKGROUND, BODY_RGB, COLLIDER_RGB, Camera, View2D, View3D,
+from sandflow.solver.bodies import RigidBody
+from sandflow.solver.colliders import BoxCollider
+from sandflow.io.frames import write_frame
+from sandflow.view.render import (BACKGROUND, BODY_RGB, COLLIDER_RGB, Camera, View2D, View3D,
                              render_run)
-from sandflow.run_record import frame_colliders
+from sandflow.io.run_record import frame_colliders
 
 SIZE = (0.4, 0.3, 0.2)
 # on the plane y = 0.15 - 0.6, looking along +y at the domain's middle: world x is image right,

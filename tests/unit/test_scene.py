@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sandflow.cli import main
-from sandflow.config import (PILE_ANGLE_TABLE, PILE_ANGLE_TABLE_3D, CalibrationRangeError, Material,
+from sandflow.solver.config import (PILE_ANGLE_TABLE, PILE_ANGLE_TABLE_3D, CalibrationRangeError, Material,
                              SolverSettings)
 from sandflow.scene import SceneError, load_scene, parse_scene
 from sandflow.simulation import build
@@ -188,7 +188,7 @@ def test_friction_angle_maps_to_alpha():
     (Material.alpha_for_pile_angle); angles the model cannot reach are rejected with a one-line
     message naming the key."""
     import tomllib
-    from sandflow.config import Material
+    from sandflow.solver.config import Material
     box = "[material]\nyield = \"box\"\n"
     sc = parse_scene(tomllib.loads(BASE + box + "friction_angle = 20\n"))
     assert sc.material.alpha == Material.alpha_for_pile_angle(20)
@@ -313,7 +313,7 @@ def test_collider_kinds_and_paths():
     """A box with a non-zero velocity and any sphere are moving (kinematic) colliders; a box
     without one is static. Keyframed centres are piecewise linear and hold their ends."""
     import tomllib
-    from sandflow.colliders import BoxCollider, MovingCollider
+    from sandflow.solver.colliders import BoxCollider, MovingCollider
     still = parse_scene(tomllib.loads(MOVER.replace("velocity = [-0.5, 0.0]", "velocity = [0, 0]")))
     assert isinstance(still.colliders[0], BoxCollider)
     box = parse_scene(tomllib.loads(MOVER)).colliders[0]

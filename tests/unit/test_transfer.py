@@ -1,9 +1,9 @@
 """Particle-grid transfer: conservation, exactness on linear fields, folding at walls."""
 import numpy as np
 
-from sandflow.grid import Grid
-from sandflow.particles import particle_mass, seed_box
-from sandflow.transfer import gather, scatter
+from sandflow.solver.grid import Grid
+from sandflow.solver.particles import particle_mass, seed_box
+from sandflow.solver.transfer import gather, scatter
 
 
 def test_scatter_conserves_mass_everywhere():
@@ -41,7 +41,7 @@ def test_gather_linear_field_exact_in_interior():
 
 
 def test_gather_face_vectors_is_gather_face_vector_per_field():
-    from sandflow.transfer import gather_face_vector, gather_face_vectors
+    from sandflow.solver.transfer import gather_face_vector, gather_face_vectors
     rng = np.random.default_rng(3)
     for shape in [(6, 5), (4, 5, 3)]:
         grid = Grid(shape, 0.1)
@@ -56,7 +56,7 @@ def test_gather_face_vectors_is_gather_face_vector_per_field():
 def test_splat_is_the_separate_scatters():
     """``transfer.splat`` (cells and every face layout in one pass) gives exactly the sums of
     ``scatter`` per layout, particles on and outside the walls included."""
-    from sandflow.transfer import splat
+    from sandflow.solver.transfer import splat
     rng = np.random.default_rng(4)
     for shape in [(7, 5), (5, 4, 6)]:
         grid = Grid(shape, 0.1)

@@ -5,15 +5,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .output import RunError, read_frame
-from .run_folder import FRAME_SUFFIX, FRAMES_DIR, PREVIEW_NAME
-from .run_record import frame_bodies, frame_colliders, run_scene
+from ..io.frames import RunError, read_frame
+from ..io.folder import FRAME_SUFFIX, FRAMES_DIR, PREVIEW_NAME
+from ..io.run_record import frame_bodies, frame_colliders, run_scene
 
 
 def _box_outline(centre, rotation, half) -> np.ndarray:
     """The outline, projected on the plane of the first and last axes, of a box body: its
     corners' convex hull, counter-clockwise (k x 2)."""
-    from .bodies import box_corners
+    from ..solver.bodies import box_corners
     return _hull(box_corners(centre, half, rotation)[:, [0, len(centre) - 1]])
 
 

@@ -34,10 +34,10 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from .output import atomic_write_bytes, list_frames, read_frame
-from .run_folder import IMAGE_SUFFIX, MOVIE_NAME, MOVIE_TMP_NAME, RENDER_DIR, image_path
+from ..io.frames import atomic_write_bytes, list_frames, read_frame
+from ..io.folder import IMAGE_SUFFIX, MOVIE_NAME, MOVIE_TMP_NAME, RENDER_DIR, image_path
 # RenderError lives in run_record (its checks raise it too) and stays importable from here
-from .run_record import RenderError, frame_bodies, frame_colliders, run_scene
+from ..io.run_record import RenderError, frame_bodies, frame_colliders, run_scene
 
 BACKGROUND = np.array([246, 246, 244], dtype=np.uint8)
 SAND_RGB = np.array([0.86, 0.70, 0.45])

@@ -13,7 +13,6 @@ other files of a frame, so the checkpoint on disk always names a frame that is c
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import io
 import json
 import zipfile
@@ -21,12 +20,20 @@ from pathlib import Path
 
 import numpy as np
 
-from .output import atomic_write_bytes
+from .frames import atomic_write_bytes
 # the name lives in run_folder; CHECKPOINT_NAME and checkpoint_path stay importable from here
-from .run_folder import CHECKPOINT_NAME, checkpoint_path
-from .state import State
+from .folder import CHECKPOINT_NAME, checkpoint_path
+from ..solver.bodies import RigidBody
+from ..solver.state import State
 
 CHECKPOINT_FORMAT = 1
+
+CHECKPOINT_TYPES: dict[str, type] = {
+    "sandflow.solver.bodies:RigidBody": RigidBody,
+    "sandflow.bodies:RigidBody": RigidBody,     # written before the solver/ subpackage (issue 15)
+}
+"""The only classes a checkpoint may name (``module:qualname`` as written, old names included).
+A checkpoint is data: a name outside this table is refused, never imported (issue 16)."""
 
 
 class CheckpointError(ValueError):
@@ -61,6 +68,9 @@ def _encode(value, name: str, arrays: dict):
         return {"str": value}
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         cls = type(value)
+        if CHECKPOINT_TYPES.get(f"{cls.__module__}:{cls.__qualname__}") is not cls:
+            raise TypeError(f"State {name.replace('__', '.')} cannot be checkpointed "
+                            f"({cls.__qualname__} is not in checkpoint.CHECKPOINT_TYPES)")
         return {"class": f"{cls.__module__}:{cls.__qualname__}",
                 "fields": {f.name: _encode(getattr(value, f.name), f"{name}__{f.name}", arrays)
                            for f in dataclasses.fields(value)}}
@@ -85,11 +95,13 @@ def _decode(kind, name: str, arrays: dict):
         return kind["str"]
     if "list" in kind:
         return [_decode(k, f"{name}__{i}", arrays) for i, k in enumerate(kind["list"])]
-    module, qualname = kind["class"].split(":")
-    cls = importlib.import_module(module)
-    for part in qualname.split("."):
-        cls = getattr(cls, part)
+    cls = CHECKPOINT_TYPES.get(kind["class"])
+    if cls is None:
+        raise ValueError(f"class {kind['class']!r} is not one a sandflow checkpoint holds")
     obj = cls.__new__(cls)                  # every field restored as saved: no __post_init__
+    names = {f.name for f in dataclasses.fields(cls)}
+    if set(kind["fields"]) != names:
+        raise ValueError(f"{kind['class']} fields {sorted(kind['fields'])}, expected {sorted(names)}")
     for fname, fkind in kind["fields"].items():
         object.__setattr__(obj, fname, _decode(fkind, f"{name}__{fname}", arrays))
     return obj
@@ -144,7 +156,7 @@ def load_checkpoint(out_dir: Path) -> Checkpoint:
         else:
             try:
                 kwargs[name] = _decode(kind, name, arrays)
-            except (KeyError, AttributeError, ImportError, ValueError) as exc:
+            except (KeyError, TypeError, ValueError) as exc:
                 raise CheckpointError(f"{path}: cannot restore State.{name} ({exc})") from None
     missing = known - set(kwargs)
     if missing:

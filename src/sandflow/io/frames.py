@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .run_folder import FRAME_SUFFIX, FRAMES_DIR, frame_path, summary_path, temporary_path
+from .folder import FRAME_SUFFIX, FRAMES_DIR, frame_path, summary_path, temporary_path
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

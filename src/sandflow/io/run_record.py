@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .grid import Grid
-from .output import RunError, read_summary
-from .run_folder import summary_path
-from .scene import SceneError, apply_overrides, parse_scene
+from ..solver.grid import Grid
+from .frames import RunError, read_summary
+from .folder import summary_path
+from ..scene import SceneError, apply_overrides, parse_scene
 
 
 class RenderError(RunError):

@@ -11,10 +11,10 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from .output import atomic_write_bytes
+from .frames import atomic_write_bytes
 # the names live in run_folder; PLY_DIR, VTK_DIR, PVD_NAME, ply_path and vtp_path stay
 # importable from here as well
-from .run_folder import PLY_DIR, PVD_NAME, VTK_DIR, VTP_SUFFIX, numbered, ply_path, vtp_path
+from .folder import PLY_DIR, PVD_NAME, VTK_DIR, VTP_SUFFIX, numbered, ply_path, vtp_path
 
 
 def _xyz(a: np.ndarray) -> np.ndarray:
@@ -118,7 +118,7 @@ def write_pvd(out_dir: Path, frames) -> Path:
 
 def export_run(run_dir: Path, formats) -> list[Path]:
     """Write ply / vtk files (and the .pvd) for every npz frame of an existing run."""
-    from .output import list_frames, read_frame
+    from .frames import list_frames, read_frame
     frames = list_frames(run_dir)
     written, times = [], []
     for k, path in frames:
