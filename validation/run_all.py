@@ -18,13 +18,14 @@ import time
 import traceback
 
 from . import (archimedes, convergence, friction_angle, friction_angle_cone, friction_diagnosis,
-               hydrostatics, inclined_layer, invariance, lube2005_collapse, repose, report,
-               uehara2003_impact)
+               hydrostatics, inclined_layer, invariance, lube2005_collapse, repose,
+               repose_resolution, report, uehara2003_impact)
 from .framework import Context
 
 CASES = {
     "inclined_layer": inclined_layer,
     "repose": repose,
+    "repose_resolution": repose_resolution,
     "friction_angle_cone": friction_angle_cone,
     "friction_angle": friction_angle,
     "friction_diagnosis": friction_diagnosis,
