@@ -1,6 +1,6 @@
 """Command line.
 
-    sandflow run SCENE.toml --out DIR [--set KEY=VALUE ...] [--resume] [--quiet]
+    sandflow run SCENE.toml --out DIR [--set KEY=VALUE ...] [--resume] [--quiet] [--force]
     sandflow render DIR [--color speed|height|vx|vy|vz|sand] [--size WxH] [--every N] [--no-movie]
                         [--set output.KEY=VALUE ...]
     sandflow export DIR --format ply --format vtk
@@ -8,7 +8,9 @@
 
 Exit status: 0 success, 2 bad scene, arguments or run folder (one line on stderr naming the
 key, the value and what is allowed), 3 the simulation failed (e.g. NaN; frames so far are
-kept), 130 interrupted (SIGINT or SIGTERM; continue with --resume).
+kept; also a run-folder write that failed, e.g. a full disk), 130 interrupted (SIGINT or SIGTERM
+stop the run at the end of its current step and write a checkpoint there; a second signal stops
+at once; continue with --resume). A folder another run writes into is refused (exit 2).
 """
 from __future__ import annotations
 
@@ -42,6 +44,9 @@ def _parser() -> argparse.ArgumentParser:
     p_run.add_argument("--resume", action="store_true",
                        help="continue an interrupted run in --out from its last complete frame")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar")
+    p_run.add_argument("--force", action="store_true",
+                       help="run even if the scene's estimated memory or disk exceeds what "
+                            "this machine has")
 
     p_render = sub.add_parser("render", help=f"render a run's frames to DIR/{RENDER_DIR}/"
                                              f"*{IMAGE_SUFFIX} and DIR/{MOVIE_NAME}")
@@ -80,8 +85,18 @@ def _size(text: str | None):
     return int(parts[0]), int(parts[1])
 
 
-def _sigterm(signum, frame):
-    raise KeyboardInterrupt
+def _stop_at_step_end(stop):
+    """SIGINT and SIGTERM ask the run to stop at the end of its current step (it writes a
+    checkpoint there); a second signal stops at once (the last frame's checkpoint stays)."""
+    def handler(signum, frame):
+        if stop.is_set():
+            raise KeyboardInterrupt
+        stop.set()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            signal.signal(sig, handler)
+        except ValueError:                  # not the main thread
+            pass
 
 
 def _err(message: str) -> None:
@@ -106,29 +121,44 @@ def main(argv=None) -> int:
 
 
 def _run(args) -> int:
+    import threading
+
     from .scene import SceneError, load_scene
-    from .simulation import ResumeError, SimulationError, run
-    try:
-        signal.signal(signal.SIGTERM, _sigterm)
-    except ValueError:                      # not the main thread
-        pass
+    from .simulation import (Interrupted, ResourceError, ResumeError, RunFolderError,
+                             SimulationError, WriteError, run)
+    stop = threading.Event()
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    _stop_at_step_end(stop)
+    resume_hint = f"continue with: sandflow run {args.scene} --out {args.out} --resume"
     try:
         scene = load_scene(args.scene, args.overrides)
         summary = run(scene, args.out, progress=False if args.quiet else None,
-                      resume=args.resume, scene_file=args.scene)
+                      resume=args.resume, scene_file=args.scene, stop=stop, force=args.force)
     except SceneError as exc:
         _err(f"scene error: {exc}")
         return 2
-    except ResumeError as exc:
+    except (ResumeError, RunFolderError, ResourceError) as exc:
         _err(exc)
         return 2
     except SimulationError as exc:
         _err(f"simulation failed: {exc}; frames so far kept in {args.out}")
         return 3
-    except KeyboardInterrupt:
-        _err(f"interrupted; frames so far kept in {args.out}; continue with: sandflow run "
-             f"{args.scene} --out {args.out} --resume")
+    except WriteError as exc:
+        _err(exc)
+        return 3
+    except Interrupted as exc:
+        _err(f"interrupted, {exc}: checkpoint written, frames so far kept in {args.out}; "
+             + resume_hint)
         return 130
+    except KeyboardInterrupt:
+        _err(f"interrupted; frames so far kept in {args.out}; " + resume_hint)
+        return 130
+    finally:
+        for sig, handler in previous.items():
+            try:
+                signal.signal(sig, handler)
+            except (ValueError, TypeError):
+                pass
     print(f"sandflow: {summary['frames_written']} frames, {summary['steps']} steps, "
           f"{summary['wall_time']:.1f} s wall -> {args.out}")
     return 0

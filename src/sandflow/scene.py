@@ -111,13 +111,17 @@ def load_scene(path: str | Path, overrides=None) -> Scene:
     applied to the file's data before validation (see ``apply_overrides``)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8")
     except OSError as exc:
         raise SceneError(f"cannot read scene file {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise SceneError(f"{path}: nested too deeply to be a scene") from None
     overrides = tuple(overrides or ())
     scene = parse_scene(apply_overrides(data, overrides))
     scene.overrides = overrides
@@ -522,6 +526,8 @@ def _toml_value(key: str, text: str):
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         pass
+    except RecursionError:
+        raise SceneError(f"--set {key}=...: nested too deeply") from None
     if text and all(c.isalnum() or c in "_-" for c in text) and not text[0].isdigit() \
             and text[0] not in "-+":
         return text                     # a bare word: a string, e.g. --set output.color=height

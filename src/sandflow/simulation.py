@@ -4,6 +4,9 @@ Per frame, in this order (each file written to a temporary name and renamed): th
 (the contract), the ply/vtk exports the scene asks for, the .pvd series, the line of
 log.jsonl, the checkpoint, the summary. The checkpoint is written after the frame's other
 files, so it always names a complete frame; ``run(..., resume=True)`` continues from it.
+A stop asked for through ``run(..., stop=event)`` (the command line's SIGINT and SIGTERM) takes
+effect at the end of the current step: the checkpoint then holds that step's state (and the
+part of the frame stepped so far), and a resumed run writes the same frames, bit for bit.
 Formats: docs/output-format.md.
 """
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -27,7 +31,8 @@ from .solver.particles import particle_mass, seed_box, seed_sphere
 # the names live in run_folder; LOG_NAME and SUMMARY_NAME stay importable from here
 from .io.folder import (CHECKPOINT_NAME, FRAME_SUFFIX, FRAMES_DIR, IMAGE_SUFFIX, LOG_NAME,
                          MOVIE_NAME, PLY_DIR, PLY_SUFFIX, PREVIEW_NAME, PVD_NAME, RENDER_DIR,
-                         SUMMARY_NAME, TMP_PATTERN, VTK_DIR, VTP_SUFFIX)
+                         RUN_MARKERS, SUMMARY_NAME, TMP_PATTERN, VTK_DIR, VTP_SUFFIX)
+from .io.lock import FolderInUse, RunFolderLock
 from .scene import Scene, SceneError
 from .solver.step import Model, State, StepStats, step, time_step
 
@@ -74,6 +79,29 @@ class SimulationError(RuntimeError):
 
 class ResumeError(ValueError):
     """``--resume`` cannot continue this run folder (no checkpoint, or another scene)."""
+
+
+class RunFolderError(ValueError):
+    """``--out`` names a folder the run must not write into: in use by another run, or a
+    non-empty folder that is not a sandflow run folder."""
+
+
+class ResourceError(ValueError):
+    """The scene would not fit in this machine's memory or disk (``check_resources``)."""
+
+
+class WriteError(RuntimeError):
+    """A file of the run folder could not be written (disk full, permission); the frames
+    written before are intact and the run is resumable from its checkpoint."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run stopped at the end of a step, as asked (``run(..., stop=...)``); the checkpoint
+    holds that step. ``t`` [s] and ``steps``: where it stopped."""
+
+    def __init__(self, t: float, steps: int):
+        super().__init__(f"stopped at t = {t:.6g} s (step {steps})")
+        self.t, self.steps = t, steps
 
 
 def _frame_arrays(state: State, scene: Scene | None = None) -> dict:
@@ -195,6 +223,21 @@ class FrameStats:
         for k, v in st.times.items():
             self.phase[k] = self.phase.get(k, 0.0) + v
 
+    def snapshot(self) -> dict:
+        """The stats so far as JSON data (a checkpoint taken within a frame keeps them)."""
+        return {"steps": self.steps, "dt": list(self.dt), "sums": dict(self.sums),
+                "maxes": dict(self.maxes), "phase": dict(self.phase)}
+
+    @classmethod
+    def restored(cls, snap: dict | None) -> "FrameStats":
+        out = cls()
+        if snap:
+            out.steps, out.dt = int(snap["steps"]), list(snap["dt"])
+            out.sums.update(snap["sums"])
+            out.maxes.update(snap["maxes"])
+            out.phase.update(snap["phase"])
+        return out
+
     def record(self, frame: int, state: State, wall: float, wall_total: float) -> dict:
         return {
             "frame": frame, "t": state.t, "steps": state.steps, "frame_steps": self.steps,
@@ -293,14 +336,141 @@ def _read_log(out: Path, upto: int) -> list[str]:
     return lines
 
 
-def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume: bool = False,
-        scene_file: str | Path | None = None) -> dict:
-    """Run a scene into ``out_dir`` (frames, exports, log, checkpoint, summary); with
-    ``resume`` continue from ``out_dir``'s checkpoint. Returns the summary.
+BYTES_PER_PARTICLE = 600
+"""Memory a particle costs while stepping [bytes]: its float64 arrays and its share of the
+transfers' and solvers' work (benchmarks/bench_memory.py: about 350 added per particle at 1M
+particles in 3D), with a margin."""
+BYTES_PER_CELL = 300
+"""Memory a grid cell of the domain costs [bytes] (bench_memory: about 180 per cell from
+75^3 to 128^3 cells at 1M particles), with a margin."""
+BASE_BYTES = 250_000_000
+"""The process before the first step: the interpreter, NumPy, SciPy and Numba's compiled code."""
 
-    Raises ResumeError (resume impossible), SimulationError (non-finite state; the frames so
-    far are kept) and KeyboardInterrupt (likewise)."""
+
+@dataclasses.dataclass(frozen=True)
+class Resources:
+    """What a run of a scene needs, estimated before the first step: grid cells, particles
+    (from the sand's volume at the seeding density), memory [bytes], and disk [bytes] for its
+    frames, exports and checkpoint."""
+
+    cells: int
+    particles: int
+    frames: int
+    memory: int
+    disk: int
+
+
+def _sand_volume(block: dict, size) -> float:
+    """Volume [m^3] (area in 2D) of one [[sand]] block inside the domain (a sphere's whole
+    volume: an overestimate where it is cut by the walls)."""
+    d = len(size)
+    if block["shape"] == "box":
+        lo = [max(0.0, min(float(v), s)) for v, s in zip(block["min"], size)]
+        hi = [max(0.0, min(float(v), s)) for v, s in zip(block["max"], size)]
+        return math.prod(max(0.0, b - a) for a, b in zip(lo, hi))
+    r = float(block["radius"])
+    return math.pi * r * r if d == 2 else 4.0 / 3.0 * math.pi * r ** 3
+
+
+def estimate_resources(scene: Scene) -> Resources:
+    """The ``Resources`` of a scene, without building it (cheap for any scene)."""
+    d, h = scene.dim, scene.cell_size
+    cells = math.prod(max(1, round(s / h)) for s in scene.size)
+    per_volume = scene.per_cell ** d / h ** d
+    particles = int(sum(_sand_volume(b, scene.size) for b in scene.sand) * per_volume)
+    frames = len(frame_times(scene)) + 1
+    memory = BASE_BYTES + BYTES_PER_PARTICLE * particles + BYTES_PER_CELL * cells
+    per_frame = 2 * d * 4 + 8                     # npz: float32 x and v, and zip overhead
+    formats = set(scene.output.formats)
+    per_frame += (2 * d * 4 + 4) * ("ply" in formats) + (2 * d * 4 + 12) * ("vtk" in formats)
+    disk = frames * particles * per_frame + (2 * d + 1) * 8 * particles + 8 * 10 * cells
+    return Resources(cells=int(cells), particles=particles, frames=frames, memory=int(memory),
+                     disk=int(disk))
+
+
+def _available_memory() -> int | None:
+    """MemAvailable of /proc/meminfo [bytes] (Linux); None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e8 else f"{n / 1e6:.0f} MB"
+
+
+def check_resources(scene: Scene, out_dir: str | Path) -> Resources:
+    """Refuse (ResourceError) a scene whose estimated memory exceeds the memory available or
+    whose frames would not fit on the disk of ``out_dir``. Returns the estimate."""
+    need = estimate_resources(scene)
+    what = f"{need.particles:,} particles, {need.cells:,} cells, {need.frames} frames"
+    have = _available_memory()
+    if have is not None and need.memory > have:
+        raise ResourceError(f"the scene needs about {_gb(need.memory)} of memory ({what}); "
+                            f"{_gb(have)} is available; coarsen [domain] cell_size or lower "
+                            "[particles] per_cell, or use --force to run anyway")
+    probe = Path(out_dir)
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    try:
+        free = shutil.disk_usage(probe).free
+    except OSError:
+        return need
+    if need.disk > free:
+        raise ResourceError(f"the run needs about {_gb(need.disk)} of disk ({what}); "
+                            f"{_gb(free)} is free at {probe}; lower [time] fps or end, or use "
+                            "--force to run anyway")
+    return need
+
+
+def _check_out_folder(out: Path) -> None:
+    """Refuse a non-empty ``out`` that is not a sandflow run folder (it is not ours to clear)."""
+    if out.exists() and not out.is_dir():
+        raise RunFolderError(f"--out {out} is a file, not a folder")
+    if out.is_dir() and any(out.iterdir()) and not any((out / m).exists() for m in RUN_MARKERS):
+        raise RunFolderError(f"--out {out} is not empty and is not a sandflow run folder "
+                             f"(no {RUN_MARKERS[0]}, {RUN_MARKERS[1]} or {RUN_MARKERS[2]}/); "
+                             "name a new or empty folder")
+
+
+def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume: bool = False,
+        scene_file: str | Path | None = None, stop=None, force: bool = False) -> dict:
+    """Run a scene into ``out_dir`` (frames, exports, log, checkpoint, summary); with
+    ``resume`` continue from ``out_dir``'s checkpoint. Returns the summary. ``stop``: an object
+    with ``is_set()`` (a ``threading.Event``); once set, the run stops at the end of the
+    current step, writes a checkpoint of it and raises Interrupted. Unless ``force``, a scene
+    that would not fit the machine (``check_resources``) raises ResourceError before anything
+    is written.
+
+    The folder is locked for the run (``io.lock``). Raises RunFolderError (the folder is in use
+    or not a run folder), ResumeError (resume impossible), SimulationError (non-finite state;
+    the frames so far are kept), WriteError (a file could not be written; likewise, and
+    resumable) and KeyboardInterrupt (Interrupted at a step's end, or a hard interrupt)."""
     out = Path(out_dir)
+    if not force:
+        check_resources(scene, out)
+    if not resume:
+        _check_out_folder(out)
+    elif not out.is_dir():
+        raise ResumeError(f"{out / CHECKPOINT_NAME} does not exist: nothing to resume (run "
+                          "without --resume to start the run)")
+    lock = RunFolderLock(out)
+    try:
+        lock.acquire()
+    except FolderInUse as exc:
+        raise RunFolderError(str(exc)) from None
+    try:
+        return _run_locked(scene, out, progress, resume, scene_file, stop)
+    finally:
+        lock.release()
+
+
+def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
     times = [0.0] + frame_times(scene)
     n_frames = len(times) - 1
     record = scene_record(scene)
@@ -330,6 +500,7 @@ def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume:
         totals.setdefault("density_passes", 0)        # checkpoints written before they were kept
         totals.setdefault("max_overfill", 0.0)
         totals["resumed_at_frames"] = totals.get("resumed_at_frames", []) + [frame0]
+        partial = ck.meta.get("partial_frame")      # stopped within frame frame0 + 1
         log_lines = _read_log(out, frame0)
         _drop_frames_after(out, frame0)
     else:
@@ -344,6 +515,7 @@ def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume:
                                   "pressure": 0.0},
                   "resumed_at_frames": []}
         log_lines = []
+        partial = None
     (out / FRAMES_DIR).mkdir(parents=True, exist_ok=True)
 
     wall_start = time.perf_counter()
@@ -379,6 +551,10 @@ def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume:
             "wall_time": wall_total(),
         }
 
+    def checkpoint_meta(**extra) -> dict:
+        return {"version": __version__, "scene": record, "effective": effective,
+                "overrides": list(scene.overrides), "totals": totals, **extra}
+
     def write_frame_files(k: int, fstats: FrameStats | None, frame_wall: float) -> None:
         arrays = _frame_arrays(state, scene)
         write_frame(out, k, **arrays)
@@ -389,26 +565,44 @@ def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume:
         log_lines.append(json.dumps(rec))
         atomic_write_bytes(out / LOG_NAME, ("\n".join(log_lines) + "\n").encode())
         totals["wall_time"] = wall_total()
-        save_checkpoint(out, k, state, {"version": __version__, "scene": record,
-                                        "effective": effective,
-                                        "overrides": list(scene.overrides), "totals": totals})
+        save_checkpoint(out, k, state, checkpoint_meta())
         totals["wall_time"] = wall_before
         write_json(out / SUMMARY_NAME, summary())
 
-    if not resume:
-        write_frame_files(0, None, 0.0)
-    else:
-        write_json(out / SUMMARY_NAME, summary())
+    def checkpoint_within_frame(fstats: FrameStats) -> None:
+        """The state at the end of a step inside frame last_frame + 1: the totals without
+        this frame's part, which the checkpoint keeps apart (the resumed frame goes on
+        counting from it)."""
+        snap = fstats.snapshot()
+        saved = json.loads(json.dumps(totals))
+        for key, val in snap["sums"].items():
+            saved[key] -= val
+        for key, val in snap["phase"].items():
+            saved["phase_times"][key] = saved["phase_times"].get(key, 0.0) - val
+        saved["wall_time"] = wall_total()
+        save_checkpoint(out, last_frame, state, {**checkpoint_meta(), "totals": saved,
+                                                 "partial_frame": snap})
+
+    try:
+        if not resume:
+            write_frame_files(0, None, 0.0)
+        else:
+            write_json(out / SUMMARY_NAME, summary())
+    except OSError as exc:
+        raise WriteError(_write_failure(exc, out, frame0)) from None
 
     bar = Progress(progress, n_frames, scene.end, frame0, state.t)
+    fstats = FrameStats()
     try:
         for k in range(frame0 + 1, n_frames + 1):
             t_frame0 = time.perf_counter()
-            fstats = FrameStats()
+            fstats = FrameStats.restored(partial if k == frame0 + 1 else None)
 
             def on_step(st, fstats=fstats):
                 fstats.add(st)
                 bar.on_step(st, state.t)
+                if stop is not None and stop.is_set():
+                    raise Interrupted(state.t, state.steps)
 
             try:
                 advance(model, state, times[k], on_step)
@@ -421,11 +615,26 @@ def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume:
                 for key, val in fstats.phase.items():
                     totals["phase_times"][key] = totals["phase_times"].get(key, 0.0) + val
             last_frame = k
-            write_frame_files(k, fstats, time.perf_counter() - t_frame0)
+            try:
+                write_frame_files(k, fstats, time.perf_counter() - t_frame0)
+            except OSError as exc:
+                last_frame = k - 1
+                raise WriteError(_write_failure(exc, out, k - 1)) from None
             bar.on_frame(k, state.t)
         status = "ok"
     except SimulationError as exc:
         status, error = "failed", str(exc)
+        raise
+    except WriteError as exc:
+        status, error = "failed", str(exc)
+        raise
+    except Interrupted:
+        status = "interrupted"
+        try:
+            checkpoint_within_frame(fstats)
+        except OSError as exc:
+            status = "failed"
+            raise WriteError(_write_failure(exc, out, last_frame)) from None
         raise
     except KeyboardInterrupt:
         status = "interrupted"
@@ -434,5 +643,16 @@ def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume:
         bar.close()
         if status == "running":
             status = "failed"
-        write_json(out / SUMMARY_NAME, summary())
+        try:
+            write_json(out / SUMMARY_NAME, summary())
+        except OSError:
+            if status != "failed":
+                raise
     return summary()
+
+
+def _write_failure(exc: OSError, out: Path, last_good: int) -> str:
+    where = f"{exc.filename}: " if exc.filename else ""
+    return (f"cannot write the run folder ({where}{exc.strerror or exc}); frames 0-{last_good} "
+            f"in {out} are intact; free the space or fix the permission and continue with "
+            "--resume")

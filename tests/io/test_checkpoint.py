@@ -87,9 +87,38 @@ def test_a_class_outside_the_table_is_neither_written_nor_imported(tmp_path):
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     np.savez(path, **arrays)
     assert "antigravity" not in sys.modules
+    with pytest.raises(CheckpointError, match="do not match its checksum"):
+        load_checkpoint(tmp_path)
+    # with the checksum recomputed (it is no signature) the class table still refuses it
+    data = {k: v for k, v in arrays.items() if k != "meta"}
+    meta["checksum"] = checkpoint._checksum(data, meta)
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    np.savez(path, **arrays)
     with pytest.raises(CheckpointError, match="not one a sandflow checkpoint holds"):
         load_checkpoint(tmp_path)
     assert "antigravity" not in sys.modules
+
+
+def test_edited_arrays_and_other_formats_are_refused(tmp_path):
+    import json
+    st = State(x=np.zeros((3, 2)), v=np.zeros((3, 2)), m=np.ones(3), t=0.5)
+    save_checkpoint(tmp_path, 1, st, {})
+    path = tmp_path / "checkpoint.npz"
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    edited = dict(arrays, x=arrays["x"] + 1.0)
+    np.savez(path, **edited)
+    with pytest.raises(CheckpointError, match="checksum"):
+        load_checkpoint(tmp_path)
+    meta = json.loads(arrays["meta"].tobytes().decode())
+    for fmt in (1, 3, "2"):
+        np.savez(path, **dict(arrays, meta=np.frombuffer(json.dumps(dict(meta, format=fmt)).encode(),
+                                                         dtype=np.uint8)))
+        with pytest.raises(CheckpointError, match="checkpoint format"):
+            load_checkpoint(tmp_path)
+    np.savez(path, **dict(arrays, meta=np.frombuffer(b"[1, 2]", dtype=np.uint8)))
+    with pytest.raises(CheckpointError, match="checkpoint format None"):
+        load_checkpoint(tmp_path)
 
 
 def test_a_body_written_under_the_old_module_name_resumes(tmp_path):

@@ -12,7 +12,9 @@ import sandflow.simulation as simulation
 from sandflow.io.checkpoint import load_checkpoint
 from sandflow.cli import main
 
-from tinyrun import cli, cli_env, tiny_scene
+import sys
+
+from tinyrun import SRC, cli, cli_env, tiny_scene
 
 END, FPS = 1, 20            # 20 frames of a 20 x 10 grid: a few seconds
 
@@ -123,3 +125,139 @@ def test_resume_without_checkpoint(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "checkpoint.npz" in err and "nothing to resume" in err
     assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_stops_at_a_step_end_with_a_checkpoint_and_resumes_bitwise(reference, tmp_path,
+                                                                            sig):
+    """SIGTERM / SIGINT: the run finishes its step, checkpoints that step (within a frame),
+    exits 130; --resume writes the frames, totals and log of the uninterrupted run."""
+    scene, ref = reference
+    out = tmp_path / "run"
+    proc = subprocess.Popen(cli("run", scene, "--out", out, "--quiet"), env=cli_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "frames" / "00002.npz").exists():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.005)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "checkpoint written" in err and "--resume" in err and len(err.strip().splitlines()) == 1
+    ck = load_checkpoint(out)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert ck.state.steps == summary["steps"] and ck.frame == summary["last_frame"]
+    assert ck.state.t >= ck.frame / FPS          # the step it stopped at, possibly within a frame
+
+    res = subprocess.run(cli("run", scene, "--out", out, "--resume", "--quiet"), env=cli_env(),
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert_same_frames(ref, out)
+    summary = json.loads((out / "summary.json").read_text())
+    ref_summary = json.loads((ref / "summary.json").read_text())
+    for key in ("steps", "pressure_iterations", "friction_iterations", "density_iterations",
+                "density_passes", "max_overfill"):
+        assert summary[key] == ref_summary[key], key
+    log = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
+    ref_log = [json.loads(line) for line in (ref / "log.jsonl").read_text().splitlines()]
+    for a, b in zip(log, ref_log, strict=True):
+        for key in ("frame", "t", "steps", "frame_steps", "dt_min", "dt_max",
+                    "friction_iterations", "pressure_iterations"):
+            assert a[key] == b[key], (a["frame"], key)
+
+
+def test_stopping_within_a_frame_checkpoints_that_step(reference, tmp_path):
+    """In-process: a stop asked for during step 23 (within frame 5 or so) takes effect when
+    the step ends; the checkpoint holds t and steps of that step."""
+    import threading
+
+    from sandflow.scene import load_scene
+    scene_file, ref = reference
+    out = tmp_path / "run"
+    stop = threading.Event()
+    real_step, calls = simulation.step, [0]
+
+    def step(model, state, dt):
+        calls[0] += 1
+        if calls[0] == 23:
+            stop.set()
+        return real_step(model, state, dt)
+
+    simulation_step = simulation.step
+    simulation.step = step
+    try:
+        with pytest.raises(simulation.Interrupted) as info:
+            simulation.run(load_scene(scene_file), out, progress=False, stop=stop)
+    finally:
+        simulation.step = simulation_step
+    ck = load_checkpoint(out)
+    assert ck.state.steps == 23 == info.value.steps and ck.state.t == info.value.t
+    assert ck.meta["partial_frame"]["steps"] == 23 - sum(
+        json.loads(line)["frame_steps"] for line in (out / "log.jsonl").read_text().splitlines())
+    assert main(["run", str(scene_file), "--out", str(out), "--quiet", "--resume"]) == 0
+    assert_same_frames(ref, out)
+
+
+def test_a_folder_in_use_is_refused(reference, tmp_path, capsys):
+    from sandflow.io.lock import RunFolderLock
+    scene, _ = reference
+    out = tmp_path / "run"
+    assert main(["run", str(scene), "--out", str(out), "--quiet", "--set", "time.end=0.1"]) == 0
+    before = {p.name: p.read_bytes() for p in (out / "frames").iterdir()}
+    holder = subprocess.Popen([sys.executable, "-c",
+                               "import sys, time; sys.path.insert(0, sys.argv[1]); "
+                               "from sandflow.io.lock import RunFolderLock; "
+                               "l = RunFolderLock(sys.argv[2]); l.acquire(); print('held', flush=True); "
+                               "time.sleep(60)", SRC, str(out)],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        for extra in ([], ["--resume"]):
+            code = main(["run", str(scene), "--out", str(out), "--quiet", "--set",
+                         "time.end=0.1", *extra])
+            err = capsys.readouterr().err
+            assert code == 2 and "in use by another sandflow run" in err, err
+            assert f"process {holder.pid}" in err and len(err.strip().splitlines()) == 1
+        assert {p.name: p.read_bytes() for p in (out / "frames").iterdir()} == before
+    finally:
+        holder.kill()
+        holder.wait()
+    with RunFolderLock(out):            # released when its holder died
+        pass
+
+
+def test_out_on_a_foreign_folder_is_refused(reference, tmp_path, capsys):
+    scene, _ = reference
+    out = tmp_path / "thesis"
+    out.mkdir()
+    (out / "chapter1.tex").write_text("precious")
+    assert main(["run", str(scene), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "not a sandflow run folder" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in out.iterdir()) == ["chapter1.tex"]
+
+
+def test_a_full_disk_stops_with_exit_3_and_the_run_resumes(reference, tmp_path, monkeypatch,
+                                                           capsys):
+    import errno
+    scene, ref = reference
+    out = tmp_path / "run"
+    real = simulation.write_frame
+
+    def write_frame(out_dir, index, **arrays):
+        if index == 3:
+            raise OSError(errno.ENOSPC, "No space left on device", str(out_dir))
+        return real(out_dir, index, **arrays)
+
+    monkeypatch.setattr(simulation, "write_frame", write_frame)
+    assert main(["run", str(scene), "--out", str(out), "--quiet"]) == 3
+    err = capsys.readouterr().err
+    assert "No space left on device" in err and "--resume" in err
+    assert len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in (out / "frames").iterdir()) == [f"{i:05d}.npz" for i in range(3)]
+    assert load_checkpoint(out).frame == 2
+    assert json.loads((out / "summary.json").read_text())["status"] == "failed"
+    monkeypatch.setattr(simulation, "write_frame", real)
+    assert main(["run", str(scene), "--out", str(out), "--quiet", "--resume"]) == 0
+    assert_same_frames(ref, out)

@@ -13,6 +13,7 @@ other files of a frame, so the checkpoint on disk always names a frame that is c
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import io
 import json
 import zipfile
@@ -26,7 +27,8 @@ from .folder import CHECKPOINT_NAME, checkpoint_path
 from ..solver.bodies import RigidBody
 from ..solver.state import State
 
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = 2
+"""Format 2 (since issue 16): the record carries a SHA-256 over every array (``_checksum``)."""
 
 CHECKPOINT_TYPES: dict[str, type] = {
     "sandflow.solver.bodies:RigidBody": RigidBody,
@@ -107,6 +109,21 @@ def _decode(kind, name: str, arrays: dict):
     return obj
 
 
+def _checksum(arrays: dict, record: dict) -> str:
+    """SHA-256 over the record (JSON, sorted keys, its "checksum" left out) and the arrays in
+    name order (each one's name, dtype, shape and bytes). It finds damage and edits; it is not
+    a signature (anyone can recompute it), so what a file may name stays limited by
+    CHECKPOINT_TYPES."""
+    digest = hashlib.sha256()
+    digest.update(json.dumps({k: v for k, v in record.items() if k != "checksum"},
+                             sort_keys=True).encode())
+    for name in sorted(arrays):
+        arr = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}|{arr.dtype.str}|{arr.shape}|".encode())
+        digest.update(arr.tobytes())
+    return digest.hexdigest()
+
+
 def save_checkpoint(out_dir: Path, frame: int, state: State, meta: dict) -> Path:
     arrays: dict[str, np.ndarray] = {}
     kinds: dict = {}
@@ -123,6 +140,7 @@ def save_checkpoint(out_dir: Path, frame: int, state: State, meta: dict) -> Path
         else:
             kinds[f.name] = _encode(value, f.name, arrays)
     record = {"format": CHECKPOINT_FORMAT, "frame": int(frame), "fields": kinds, **meta}
+    record["checksum"] = _checksum(arrays, record)
     arrays["meta"] = np.frombuffer(json.dumps(record).encode(), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
@@ -142,9 +160,16 @@ def load_checkpoint(out_dir: Path) -> Checkpoint:
         meta = json.loads(arrays.pop("meta").tobytes().decode())
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise CheckpointError(f"{path}: not a readable sandflow checkpoint ({exc})") from None
-    if meta.get("format") != CHECKPOINT_FORMAT:
-        raise CheckpointError(f"{path}: checkpoint format {meta.get('format')!r}; this sandflow "
-                              f"reads format {CHECKPOINT_FORMAT}")
+    if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
+        found = meta.get("format") if isinstance(meta, dict) else None
+        raise CheckpointError(f"{path}: checkpoint format {found!r}; this sandflow "
+                              f"reads format {CHECKPOINT_FORMAT} (start the run again without "
+                              "--resume)")
+    if meta.get("checksum") != _checksum(arrays, meta):
+        raise CheckpointError(f"{path}: the checkpoint's arrays do not match its checksum "
+                              "(damaged or edited); start the run again without --resume")
+    if not isinstance(meta.get("fields"), dict) or not isinstance(meta.get("frame"), int):
+        raise CheckpointError(f"{path}: not a sandflow checkpoint record")
     kwargs = {}
     known = {f.name for f in dataclasses.fields(State)}
     for name, kind in meta["fields"].items():

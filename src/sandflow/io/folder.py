@@ -43,6 +43,12 @@ MOVIE_TMP_NAME = ".movie.tmp.mp4"
 """DIR/.movie.tmp.mp4: the movie while ffmpeg writes it (renamed to MOVIE_NAME when done)."""
 PREVIEW_NAME = "preview.png"
 """DIR/preview.png: the strip of frames of ``sandflow preview``."""
+LOCK_NAME = ".sandflow.lock"
+"""DIR/.sandflow.lock: held (an advisory ``flock``) by the run writing into DIR; a second
+``sandflow run`` on the folder is refused while it is held. The file stays; the lock does not."""
+RUN_MARKERS = (SUMMARY_NAME, CHECKPOINT_NAME, FRAMES_DIR, LOCK_NAME)
+"""What makes a folder a sandflow run folder: ``--out`` on a non-empty folder holding none of
+these is refused (it is someone else's folder)."""
 TMP_PATTERN = ".*.tmp"
 """Glob of the temporary files (``temporary_path``) a stopped write leaves behind."""
 

@@ -18,11 +18,15 @@ from .folder import FRAME_SUFFIX, FRAMES_DIR, frame_path, summary_path, temporar
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     path = Path(path)
     tmp = temporary_path(path)
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:               # a failed write (disk full) leaves no partial file
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def write_frame(out_dir: Path, index: int, **arrays) -> Path:
