@@ -73,11 +73,12 @@ def _packed_blob(solver=None, gravity=(0.0, -9.81), factor=1.15, jitter=0.25):
 
 
 def _correct(model, state):
+    from sandflow.solver.coupling import NeutralCoupling
     from sandflow.solver.step import StepStats, correct_density, particles_to_grid
     region = model.region(state)
     fields = particles_to_grid(model, state, region)
     stats = StepStats()
-    out = correct_density(model, region, state, fields, stats)
+    out = correct_density(model, region, state, fields, stats, NeutralCoupling(region.grid))
     return stats, out, region
 
 

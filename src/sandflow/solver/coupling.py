@@ -46,11 +46,15 @@ solvers add it to their own fused products.
 """
 from __future__ import annotations
 
+from functools import cached_property
+
 import numba as nb
 import numpy as np
 
+from .density_correction import occupied
 from .grid import Grid, SolidMask
 from .operator_kernels import coupled_apply
+from .transfer import gather_face_vectors
 
 
 def _velocity_rows(r: np.ndarray, axis: int) -> np.ndarray:
@@ -445,7 +449,6 @@ class Coupling:
         cell/s (docs/method.md, Rigid bodies). Weighted by W the faces a tenth open still
         moved it at 0.2 cell/s; by W^2, 0.02. Faces of kinematic bodies keep their weight
         (``sand_share`` caps the sand's share there)."""
-        from .transfer import gather_face_vectors
         plain = gather_face_vectors(self.grid, pos, *face_vectors)
         if not any(not b.kinematic for b in self.bodies):
             return plain
@@ -530,3 +533,98 @@ class Coupling:
         """The fused coupling part D^T E D of ``problem``'s QP matrix (kind "p": the pressure,
         E = (W - 1) + K_p; "s": the friction, E = (W^2 - 1) + K_s), see ``CoupledTerm``."""
         return CoupledTerm(self, problem, kind)
+
+    # ------------------------------------------------------------------ the step's algebra
+    # what ``step`` asks of the coupling, the same methods as ``NeutralCoupling``'s
+    def terms(self, pressure, friction, alpha: float) -> tuple:
+        """The fused coupling parts of A1 and A2 (``term``) for the pressure and friction
+        problems of the region, the friction's None without friction (alpha = 0)."""
+        return self.term(pressure, "p"), (self.term(friction, "s") if alpha > 0 else None)
+
+    def occupied(self, phi: np.ndarray) -> np.ndarray:
+        """The occupied volume fraction the pressure constraint sees: phi + phi_s, the overlap
+        already there tolerated (``density_correction.occupied``)."""
+        return occupied(phi, self.phi_solid)
+
+    @cached_property
+    def _known_body_flux(self) -> list[np.ndarray]:
+        return self.body_flux()
+
+    @cached_property
+    def _energy_body_flux(self) -> list[np.ndarray]:
+        return self.body_flux(kind="s")
+
+    def sand_flux(self, q) -> list[np.ndarray]:
+        """W q: the sand's flux through a face is the open fraction W of it."""
+        return [w * a for w, a in zip(self.W, q)]
+
+    def friction_flux(self, q0, grad_p) -> list[np.ndarray]:
+        """The flux of the friction's energy term with the pressure p fixed (b2's face field),
+        W (q0 - W D1 p) + (B_s V - K_sp D1 p), for the sand's flux q0 (already W q0, from
+        ``sand_flux``) and grad_p = D1 p."""
+        return [w * (a - w * g) + qb - kg for w, a, g, qb, kg in
+                zip(self.W, q0, grad_p, self._energy_body_flux, self.K(grad_p, "sp"))]
+
+    def known_flux(self, q0) -> list[np.ndarray]:
+        """The known flux of the pressure constraint: the sand's q0 (W q0) and the bodies' B_p V."""
+        return [a + b for a, b in zip(q0, self._known_body_flux)]
+
+    def stress_flux(self, ds) -> list[np.ndarray]:
+        """The flux change W D2 s + K_ps D2 s of a stress's divergence ds = D2 s."""
+        return [w * d_ + e for w, d_, e in zip(self.W, ds, self.K(ds, "ps"))]
+
+    def update_bodies(self, bodies, body_dv) -> None:
+        """Set the dynamic ``bodies``' velocities to their predicted ones plus ``body_dv``
+        (``velocity_change``)."""
+        for body, V, dV in zip(bodies, self.v_pred, body_dv):
+            body.velocity = V + dV
+
+
+class NeutralCoupling:
+    """The coupling of a step without bodies: W = 1, K = 0, no body flux, the plain method.
+    It has ``Coupling``'s step methods (``step`` calls them unconditionally), each giving its
+    input back or nothing to add, so the plain path costs no more than before."""
+
+    phi_solid = None            # no body volume in the cells (``DensityCorrection``)
+
+    def __init__(self, grid: Grid):
+        self.grid = grid
+
+    def terms(self, pressure, friction, alpha: float) -> tuple:
+        return None, None
+
+    def occupied(self, phi: np.ndarray) -> np.ndarray:
+        return phi
+
+    def sand_flux(self, q):
+        return q
+
+    def friction_flux(self, q0, grad_p) -> list[np.ndarray]:
+        return [a - b for a, b in zip(q0, grad_p)]
+
+    def known_flux(self, q0):
+        return q0
+
+    def stress_flux(self, ds):
+        return ds
+
+    def velocity_change(self, pressure_impulse, friction_impulse=None) -> list:
+        return []
+
+    def update_bodies(self, bodies, body_dv) -> None:
+        pass
+
+    def sand_share(self, denom: np.ndarray, face_phi: np.ndarray, axis: int) -> np.ndarray:
+        return denom
+
+    def gather(self, pos: np.ndarray, *face_vectors) -> tuple:
+        return gather_face_vectors(self.grid, pos, *face_vectors)
+
+
+def couple(grid: Grid, mask: SolidMask, origin: np.ndarray, bodies, dt: float, density: float,
+           gravity: np.ndarray):
+    """The coupling of one step on one region: ``Coupling`` with bodies (dynamic or kinematic),
+    ``NeutralCoupling`` without."""
+    if not bodies:
+        return NeutralCoupling(grid)
+    return Coupling(grid, mask, origin, bodies, dt, density, gravity)

@@ -1,12 +1,20 @@
 """One time step of the method (DESIGN.md §2, thesis fig. 5.7), composed from the term modules.
 
-1. particles -> grid: cell volume fraction phi, face mass and momentum;
-2. density correction where phi > 1 (``density``), re-splat;
-3. external force v* = v + dt g;
-4. staggered projections: friction (``friction``) with p fixed, pressure (``pressure``) with s
-   fixed, warm-started, until the face flux stops changing or the cap is hit;
-5. velocity update on faces that carry mass;
-6. grid -> particles (PIC/FLIP blend), advection, push-out from solids (``colliders``).
+``step`` calls the stages in order, each a function of this module:
+
+1. particles -> grid (``particles_to_grid``): cell volume fraction phi, face mass and momentum;
+2. density correction where phi > 1 (``correct_density``, ``density_correction``), re-splat;
+3. external force v* = v + dt g (``external_force``);
+4. staggered projections (``solve_stresses``): friction (``friction``) with p fixed, pressure
+   (``pressure``) with s fixed, warm-started, until the face flux stops changing or the cap is hit;
+5. velocity update on faces that carry mass (``update_face_velocity``);
+6. grid -> particles, the PIC/FLIP blend (``grid_to_particles``), then advection and contact:
+   bodies with walls, push-out from bodies and solids (``advect_and_contact``, ``colliders``).
+
+One path with and without bodies: the step's coupling (``coupling.couple``) is a
+``coupling.Coupling`` when there are bodies and the neutral ``coupling.NeutralCoupling``
+(W = 1, K = 0: the plain method) when there are none, and the stages call its methods
+unconditionally.
 
 The grid work is done on the active region around the sand (``region``), so the cost follows
 the sand, not the domain.
@@ -29,7 +37,7 @@ from . import transfer
 from .bodies import push_particles_out, resolve_wall_contact
 from .colliders import push_out, solid_cells
 from .config import Material, SolverSettings
-from .coupling import Coupling
+from .coupling import Coupling, NeutralCoupling, couple
 from .grid import Grid, SolidMask, pad_axis, take
 from .operators import divergence
 from .region import Region, RegionCache, pressure_layouts, stress_layouts
@@ -236,7 +244,7 @@ class StepStats:
 
 
 def correct_density(model: Model, region: Region, state: State, fields: GridFields,
-                    stats: StepStats, coupling: Coupling | None = None) -> GridFields:
+                    stats: StepStats, coupling: Coupling | NeutralCoupling) -> GridFields:
     """Density correction (method text eq. 5.14) by up to ``density_passes`` passes, each one
     solving the correction QP on the current splat, moving the particles by its displacement
     (times density_relaxation after the first pass; clamped to max_correction cells) and
@@ -260,7 +268,7 @@ def correct_density(model: Model, region: Region, state: State, fields: GridFiel
         full = (np.zeros(model.grid.shape) if state.density_potential is None
                 else state.density_potential)
         y0 = region.crop([full], [()])[0].ravel()
-        phi_solid = None if coupling is None else coupling.phi_solid
+        phi_solid = coupling.phi_solid
         unit = model.material.density * grid.cell_volume
         phi = fields.phi
         while passes < s.density_passes and over > s.density_tol:
@@ -332,32 +340,24 @@ def _paste_packed(model_problem, region_problem, region: Region, vec, layouts):
 
 
 def solve_stresses(model: Model, region: Region, state: State, fields: GridFields, vstar, dt,
-                   stats: StepStats, coupling: Coupling | None = None):
+                   stats: StepStats, coupling: Coupling | NeutralCoupling):
     """Staggered projections on the region (friction with p fixed, then pressure with s fixed).
 
     Returns the scaled face impulse field f = D2 s - D1 p, the donor volume fractions and the
-    bodies' velocity changes (empty without bodies). With bodies, the sand's flux changes by
-    W f and the bodies' by K_p (-D1 p) + K_s D2 s (``coupling``)."""
+    bodies' velocity changes (empty without bodies). The sand's flux changes by W f and the
+    bodies' by K_p (-D1 p) + K_s D2 s (``coupling``; without bodies W = 1, K = 0)."""
     grid, s, mask = region.grid, model.settings, region.mask
     pressure, friction = region.pressure, region.friction
     h = grid.cell_size
     donor = donor_phi(mask, fields.phi, vstar)
-    q0 = [donor[a] * vstar[a] * (dt / h) for a in range(grid.dim)]
-    if coupling is None:
-        W, qb0, phi_total = None, None, fields.phi
-        p_term = f_term = None
-    else:
-        W, qb0 = coupling.W, coupling.body_flux()
-        qb_energy = coupling.body_flux(kind="s")
-        # the sand's flux through a face is the open fraction W of it
-        q0 = [w * q for w, q in zip(W, q0)]
-        # overlap of sand and body that is already there (splatting smears sand half a cell into
-        # the body) is tolerated, not corrected: phi + phi_s must not grow past max(it, 1)
-        phi_total = np.minimum(fields.phi + coupling.phi_solid, np.maximum(fields.phi, 1.0))
-        # the coupling parts D^T E D of A1 and A2 as fused kernels on the faces the bodies
-        # touch, with the exact lambda_max(D^T K D) for the solvers' step bounds
-        p_term = coupling.term(pressure, "p")
-        f_term = coupling.term(friction, "s") if model.material.alpha > 0 else None
+    # the sand's flux through a face is the open fraction W of it
+    q0 = coupling.sand_flux([donor[a] * vstar[a] * (dt / h) for a in range(grid.dim)])
+    # overlap of sand and body that is already there (splatting smears sand half a cell into
+    # the body) is tolerated, not corrected: phi + phi_s must not grow past max(it, 1)
+    phi_total = coupling.occupied(fields.phi)
+    # the coupling parts D^T E D of A1 and A2 as fused kernels on the faces the bodies
+    # touch, with the exact lambda_max(D^T K D) for the solvers' step bounds (None without)
+    p_term, f_term = coupling.terms(pressure, friction, model.material.alpha)
     # over-fill the density correction left (at most density_tol once it converged) is not turned
     # into an expansion within the step (method text: eq. 5.14 avoids that spurious corrective
     # pressure; eq. 5.9 forbids bounce): the QP sees at most 1 + pressure_overfill
@@ -386,12 +386,8 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
         p_cell, p_wall = pressure.unpack(p)
         grad_p = pressure.grad(p)
         if alpha > 0:
-            if coupling is None:
-                q_p = [a - b for a, b in zip(q0, grad_p)]
-            else:       # W (W q0 - W D1 p) + (B_s V - K_sp D1 p), with q0 already W q0
-                k_gp = coupling.K(grad_p, "sp")
-                q_p = [w * (a - w * g) + qb - kg
-                       for w, a, g, qb, kg in zip(W, q0, grad_p, qb_energy, k_gp)]
+            # W (W q0 - W D1 p) + (B_s V - K_sp D1 p), with q0 already W q0
+            q_p = coupling.friction_flux(q0, grad_p)
             fres, _ = friction.solve(q_p, alpha, p_cell, p_wall, u, s.friction_tol,
                                      s.max_qp_iterations, f_term, rtol, phi=fields.phi,
                                      wall_mu=wall_mu)
@@ -399,12 +395,9 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
             stats.friction_iterations += fres.iterations
             stats.friction_residual = fres.residual
         t1 = time.perf_counter()
-        q_s = q0 if coupling is None else [a + b for a, b in zip(q0, qb0)]
-        if alpha > 0:
-            ds = friction.div(u)
-            if coupling is not None:        # W D2 s + K_ps D2 s
-                ds = [w * d_ + e for w, d_, e in zip(W, ds, coupling.K(ds, "ps"))]
-            q_s = [a + b for a, b in zip(q_s, ds)]
+        q_s = coupling.known_flux(q0)
+        if alpha > 0:       # W D2 s + K_ps D2 s
+            q_s = [a + b for a, b in zip(q_s, coupling.stress_flux(friction.div(u)))]
         pres, q = pressure.solve(phi_total, q_s, p, s.pressure_tol, s.max_qp_iterations,
                                  p_term, rtol)
         p = pres.x
@@ -427,7 +420,7 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
         # the stress was bounded by the previous pass's pressure: how far the final one moved it
         p_cell, p_wall = pressure.unpack(p)
         m_final = friction.bounds(alpha, p_cell, p_wall, phi=fields.phi, wall_mu=wall_mu)
-        if coupling is not None and f_term is not None:
+        if f_term is not None:
             m_final[f_term.inert] = 0.0
         stats.yield_ratio = friction.yield_ratio(u, m_final)
     state.pressure = _paste_packed(model.pressure, pressure, region, p / to_hat, p_layout)
@@ -439,60 +432,51 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
     impulse_s = friction.div(u) if alpha > 0 else None
     impulse = (impulse_p if impulse_s is None else
                [i + d_ for i, d_ in zip(impulse_p, impulse_s)])
-    body_dv = [] if coupling is None else coupling.velocity_change(impulse_p, impulse_s)
+    body_dv = coupling.velocity_change(impulse_p, impulse_s)
     return impulse, donor, body_dv
 
 
-def step(model: Model, state: State, dt: float) -> StepStats:
-    """Advance ``state`` by dt in place; return per-step statistics."""
-    s = model.settings
-    stats = StepStats(dt=dt)
-    t0 = time.perf_counter()
-    region = model.region(state)
-    grid, mask = region.grid, region.mask
-    h = grid.cell_size
-    stats.region_cells = int(np.prod(grid.shape))
-    fields = particles_to_grid(model, state, region)
-    stats.times["transfer"] += time.perf_counter() - t0
-    bodies = state.bodies + model.kinematic_bodies(state.t, dt, region)
-    coupling = (Coupling(grid, mask, region.origin, bodies, dt, model.material.density,
-                         model.gravity) if bodies else None)
-    t0 = time.perf_counter()
-    fields = correct_density(model, region, state, fields, stats, coupling)
-    stats.times["density"] += time.perf_counter() - t0
-
+def external_force(model: Model, fields: GridFields, dt: float) -> tuple[list, list]:
+    """v* = v + dt g on the faces that carry mass (0 elsewhere); returns (v*, the faces that
+    carry mass)."""
     has_mass = [fp > 0 for fp in fields.face_phi]
     vstar = [np.where(has_mass[a], fields.velocity[a] + dt * model.gravity[a], 0.0)
-             for a in range(grid.dim)]
-    impulse, donor, body_dv = solve_stresses(model, region, state, fields, vstar, dt, stats,
-                                             coupling)
-    # the sand's velocity changes by (h/dt) f / phi_donor also in partly covered faces: the
-    # force on its share W of the face volume acts on its share W of the mass (on the faces of
-    # moving colliders capped to the QP's momentum: ``Coupling.sand_share``)
-    dq = impulse
-    if coupling is not None:
-        for body, V, dV in zip(state.bodies, coupling.v_pred, body_dv):
-            body.velocity = V + dV
+             for a in range(len(has_mass))]
+    return vstar, has_mass
 
-    t0 = time.perf_counter()
+
+def update_face_velocity(region: Region, fields: GridFields, vstar, has_mass, impulse, donor,
+                         dt: float, coupling: Coupling | NeutralCoupling) -> list[np.ndarray]:
+    """The new face velocities v* + (h/dt) f / phi_donor on the open faces that carry mass
+    (surface faces by ``extrapolate_surface_change``), the domain walls' normal component
+    kept from pointing into them.
+
+    The sand's velocity changes by (h/dt) f / phi_donor also in partly covered faces: the
+    force on its share W of the face volume acts on its share W of the mass (on the faces of
+    moving colliders capped to the QP's momentum: ``Coupling.sand_share``)."""
+    mask, h = region.mask, region.grid.cell_size
     v_new = []
-    for a in range(grid.dim):
-        denom = np.maximum(donor[a], SURFACE_PHI)
-        if coupling is not None:
-            denom = coupling.sand_share(denom, fields.face_phi[a], a)
-        dv = dq[a] * (h / dt) / denom
+    for a in range(region.grid.dim):
+        denom = coupling.sand_share(np.maximum(donor[a], SURFACE_PHI), fields.face_phi[a], a)
+        dv = impulse[a] * (h / dt) / denom
         dv = extrapolate_surface_change(fields.phi, donor[a], dv, a)
         va = np.where(has_mass[a] & mask.open_face[a], vstar[a] + dv, 0.0)
         va = np.where(mask.wall_plus[a], np.minimum(va, 0.0), va)
         va = np.where(mask.wall_minus[a], np.maximum(va, 0.0), va)
         v_new.append(va)
+    return v_new
+
+
+def grid_to_particles(model: Model, region: Region, state: State, fields: GridFields, v_new,
+                      dt: float, coupling: Coupling | NeutralCoupling) -> np.ndarray:
+    """Set the particles' velocities to the PIC/FLIP blend of the new face velocities (FLIP:
+    their own plus the faces' change; ramped to PIC in loose sand, ``flip_loose_phi``);
+    returns the PIC velocities, which move them."""
+    s, grid = model.settings, region.grid
     dv_faces = [v_new[a] - fields.velocity[a] for a in range(grid.dim)]
     x_local = state.x - region.origin
     # with dynamic bodies each face counts by the sand's weight on it (``Coupling.gather``)
-    if coupling is None:
-        v_pic, dv_particle = transfer.gather_face_vectors(grid, x_local, v_new, dv_faces)
-    else:
-        v_pic, dv_particle = coupling.gather(x_local, v_new, dv_faces)
+    v_pic, dv_particle = coupling.gather(x_local, v_new, dv_faces)
     v_flip = state.v + dv_particle
     r = s.flip_fraction(dt)         # per step or per unit time (``SolverSettings.flip_blend``)
     if s.flip_loose_phi > 0 and 0 < r:
@@ -500,6 +484,15 @@ def step(model: Model, state: State, dt: float) -> StepStats:
         ramp = np.clip((phi_p - (s.flip_loose_phi - LOOSE_RAMP)) / LOOSE_RAMP, 0.0, 1.0)
         r = (r * ramp)[:, None]
     state.v = r * v_flip + (1 - r) * v_pic
+    return v_pic
+
+
+def advect_and_contact(model: Model, state: State, bodies: list, v_pic: np.ndarray,
+                       dt: float) -> None:
+    """Move the particles by their PIC velocity and the bodies (dynamic and kinematic) by
+    theirs, then resolve the contacts: the dynamic bodies with the domain walls and static
+    colliders, the grains pushed out of the bodies and the colliders."""
+    h = model.grid.cell_size
     x_before, before = state.x.copy(), [b.copy() for b in bodies]
     state.x += dt * v_pic
     for body in bodies:
@@ -515,6 +508,33 @@ def step(model: Model, state: State, dt: float) -> StepStats:
     for body in state.bodies:
         resolve_wall_contact(body, model.grid.size, boxes, CONTACT_SLOP * h, friction=mu)
     push_out(model.grid, model.colliders, state.x, state.v)
+
+
+def step(model: Model, state: State, dt: float) -> StepStats:
+    """Advance ``state`` by dt in place; return per-step statistics. The stages of the module
+    docstring, in order, on the region around the sand; without bodies the coupling is the
+    neutral one (``coupling.NeutralCoupling``: the plain method)."""
+    stats = StepStats(dt=dt)
+    t0 = time.perf_counter()
+    region = model.region(state)
+    stats.region_cells = int(np.prod(region.grid.shape))
+    fields = particles_to_grid(model, state, region)                        # 1
+    stats.times["transfer"] += time.perf_counter() - t0
+    bodies = state.bodies + model.kinematic_bodies(state.t, dt, region)
+    coupling = couple(region.grid, region.mask, region.origin, bodies, dt,
+                      model.material.density, model.gravity)
+    t0 = time.perf_counter()
+    fields = correct_density(model, region, state, fields, stats, coupling)  # 2
+    stats.times["density"] += time.perf_counter() - t0
+    vstar, has_mass = external_force(model, fields, dt)                      # 3
+    impulse, donor, body_dv = solve_stresses(model, region, state, fields, vstar, dt, stats,
+                                             coupling)                       # 4
+    coupling.update_bodies(state.bodies, body_dv)
+    t0 = time.perf_counter()
+    v_new = update_face_velocity(region, fields, vstar, has_mass, impulse, donor, dt,
+                                 coupling)                                   # 5
+    v_pic = grid_to_particles(model, region, state, fields, v_new, dt, coupling)  # 6
+    advect_and_contact(model, state, bodies, v_pic, dt)
     stats.times["transfer"] += time.perf_counter() - t0
     state.t += dt
     state.steps += 1
