@@ -236,6 +236,12 @@ class FrictionProblem:
             self._matrix = stress_div_matrix(self.mask, self.diag_basis, self.packing)
         return self._matrix
 
+    @property
+    def layouts(self) -> list[tuple[int, ...]]:
+        """Per packed part, the axes on which it is node-aligned (``Region.crop``): () for the
+        cells' diagonal stresses, (a, b) for the edges of the off-diagonal s_ab."""
+        return [()] + list(self.mask.grid.edge_pairs)
+
     def stresses(self, vec):
         """(s_diag (d, *cells), s_off edge arrays) from the packed unknowns."""
         parts = self.packing.unpack(vec)

@@ -53,6 +53,12 @@ class PressureProblem:
             classes.append(np.zeros(0, dtype=np.int8))
         self._flat_args = ((tuple(int(n) for n in grid.shape) + (0,))[:3], *classes, walls)
 
+    @property
+    def layouts(self) -> list[tuple[int, ...]]:
+        """Per packed part, the axes on which it is node-aligned (``Region.crop``): () for the
+        cells, (a,) for the wall faces normal to a."""
+        return [()] + ([(a,) for a in range(self.mask.grid.dim)] if self.walls else [])
+
     def unpack(self, vec):
         parts = self.packing.unpack(vec)
         return (parts[0], parts[1:]) if self.walls else (parts[0], None)

@@ -10,7 +10,10 @@ transfer stencils reach one cell), so the walls of the box carry no stress and t
 that of the whole domain (tested: positions agree to the QP tolerance). Box corners are rounded to multiples of ``quantum`` cells so that
 consecutive steps usually reuse the same region (its operators are cached).
 
-Warm starts are kept as whole-domain arrays in the State and cropped in / pasted out here.
+Warm starts are kept as whole-domain arrays in the State and cropped in / pasted out here:
+``crop_packed`` and ``paste_packed`` for the pressure and stress QPs' packed unknowns (each
+problem's ``layouts`` say where its parts lie), ``crop_cells`` and ``paste_cells`` for cell
+arrays (the density correction's potential).
 """
 from __future__ import annotations
 
@@ -74,13 +77,25 @@ class Region:
             out.append(full)
         return out
 
+    def crop_packed(self, vec: np.ndarray, whole, local) -> np.ndarray:
+        """The packed unknowns ``vec`` of the whole-domain problem ``whole`` cut down to the
+        region's problem ``local`` of the same kind (``self.pressure`` or ``self.friction``)."""
+        parts = whole.packing.unpack(vec)
+        return local.packing.pack(self.crop(parts, local.layouts))
 
-def pressure_layouts(dim, walls=True):
-    return [()] + ([(a,) for a in range(dim)] if walls else [])
+    def paste_packed(self, vec: np.ndarray, local, whole) -> np.ndarray:
+        """The packed unknowns ``vec`` of the region's problem ``local`` as those of the
+        whole-domain problem ``whole``, zero outside the region."""
+        parts = local.packing.unpack(vec)
+        return whole.packing.pack(self.paste(parts, local.layouts, whole.packing.shapes))
 
+    def crop_cells(self, full: np.ndarray) -> np.ndarray:
+        """A whole-domain cell array cut down to the region."""
+        return self.crop([full], [()])[0]
 
-def stress_layouts(grid: Grid):
-    return [()] + list(grid.edge_pairs)
+    def paste_cells(self, arr: np.ndarray, full_shape) -> np.ndarray:
+        """A cell array of the region as a whole-domain one of ``full_shape``, zero outside."""
+        return self.paste([arr], [()], [full_shape])[0]
 
 
 class RegionCache:

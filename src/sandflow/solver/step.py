@@ -40,7 +40,7 @@ from .config import Material, SolverSettings
 from .coupling import Coupling, NeutralCoupling, couple
 from .grid import Grid, SolidMask, pad_axis, take
 from .operators import divergence
-from .region import Region, RegionCache, pressure_layouts, stress_layouts
+from .region import Region, RegionCache
 from .state import State
 
 
@@ -267,7 +267,7 @@ def correct_density(model: Model, region: Region, state: State, fields: GridFiel
     if s.density_correction and over > s.density_tol:
         full = (np.zeros(model.grid.shape) if state.density_potential is None
                 else state.density_potential)
-        y0 = region.crop([full], [()])[0].ravel()
+        y0 = region.crop_cells(full).ravel()
         phi_solid = coupling.phi_solid
         unit = model.material.density * grid.cell_volume
         phi = fields.phi
@@ -276,8 +276,8 @@ def correct_density(model: Model, region: Region, state: State, fields: GridFiel
                 phi, y0, s.density_tol_solve, s.max_qp_iterations, phi_solid,
                 DENSITY_PASS_RTOL if passes else 0.0)
             if passes == 0:
-                state.density_potential = region.paste([res.x.reshape(grid.shape)],
-                                                       [()], [model.grid.shape])[0]
+                state.density_potential = region.paste_cells(res.x.reshape(grid.shape),
+                                                             model.grid.shape)
             stats.density_iterations += res.iterations
             stats.density_residual = max(stats.density_residual, res.residual)
             # the first pass moves the particles by the QP's own displacement, which the
@@ -328,17 +328,6 @@ def correct_density(model: Model, region: Region, state: State, fields: GridFiel
     return fields
 
 
-def _crop_packed(model_problem, region_problem, region: Region, vec, layouts):
-    parts = model_problem.packing.unpack(vec)
-    return region_problem.packing.pack(region.crop(parts, layouts))
-
-
-def _paste_packed(model_problem, region_problem, region: Region, vec, layouts):
-    parts = region_problem.packing.unpack(vec)
-    full = region.paste(parts, layouts, model_problem.packing.shapes)
-    return model_problem.packing.pack(full)
-
-
 def solve_stresses(model: Model, region: Region, state: State, fields: GridFields, vstar, dt,
                    stats: StepStats, coupling: Coupling | NeutralCoupling):
     """Staggered projections on the region (friction with p fixed, then pressure with s fixed).
@@ -363,13 +352,12 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
     # pressure; eq. 5.9 forbids bounce): the QP sees at most 1 + pressure_overfill
     phi_total = np.minimum(phi_total, 1.0 + s.pressure_overfill)
     to_hat = dt * dt / model.scale
-    p_layout, s_layout = pressure_layouts(grid.dim), stress_layouts(grid)
     p = (np.zeros(pressure.packing.size) if state.pressure is None else
-         _crop_packed(model.pressure, pressure, region, state.pressure, p_layout) * to_hat)
+         region.crop_packed(state.pressure, model.pressure, pressure) * to_hat)
     if state.stress is not None and state.stress.size != model.friction.packing.size:
         state.stress = None     # a warm start of the other yield set (a resumed run)
     u = (np.zeros(friction.packing.size) if state.stress is None else
-         _crop_packed(model.friction, friction, region, state.stress, s_layout) * to_hat)
+         region.crop_packed(state.stress, model.friction, friction) * to_hat)
     alpha = model.material.alpha
     wall_mu = model.material.wall_friction
     q_prev = None
@@ -423,8 +411,8 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
         if f_term is not None:
             m_final[f_term.inert] = 0.0
         stats.yield_ratio = friction.yield_ratio(u, m_final)
-    state.pressure = _paste_packed(model.pressure, pressure, region, p / to_hat, p_layout)
-    state.stress = _paste_packed(model.friction, friction, region, u / to_hat, s_layout)
+    state.pressure = region.paste_packed(p / to_hat, pressure, model.pressure)
+    state.stress = region.paste_packed(u / to_hat, friction, model.friction)
     phi_next = phi_total - divergence(mask, q)
     fluid = mask.fluid_cell
     stats.max_phi_predicted = float(phi_next[fluid].max()) if fluid.any() else 0.0
