@@ -36,8 +36,8 @@ def fista(qp, x0, max_iter, tol=0.0):
     t0 = time.perf_counter()
     x, it, _, res, _ = apgd_csr(qp["indptr"], qp["indices"], qp["data"], b, qp["m"],
                                 int(qp["n_balls"]), np.asarray(x0, dtype=np.float64),
-                                1.0 / float(qp["lipschitz"]), float(tol), 0.0, int(max_iter), 5,
-                                int(qp["ball_k"]))
+                                1.0 / float(qp["lipschitz"]), tol=float(tol), rtol=0.0,
+                                max_iter=int(max_iter), check_every=5, ball_k=int(qp["ball_k"]))
     return x, int(it), float(res), time.perf_counter() - t0
 
 

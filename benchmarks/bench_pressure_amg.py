@@ -44,10 +44,11 @@ def capture_pressure_problems(dim: int, steps: int):
     calls = []
     original = pressure_module.PressureProblem.solve
 
-    def recording(self, phi, q_known, x0, tol, max_iter, coupled=None, rtol=0.0):
+    def recording(self, phi, q_known, x0, *, tol, rtol=0.0, max_iter, coupled=None):
         calls.append((self, dict(phi=phi, q_known=q_known, x0=np.array(x0), tol=tol,
                                  max_iter=max_iter, rtol=rtol)))
-        return original(self, phi, q_known, x0, tol, max_iter, coupled, rtol)
+        return original(self, phi, q_known, x0, tol=tol, rtol=rtol, max_iter=max_iter,
+                        coupled=coupled)
 
     pressure_module.PressureProblem.solve = recording
     try:
@@ -91,11 +92,12 @@ def main():
             continue
 
         def warm():
-            return problem.solve(kw["phi"], kw["q_known"], kw["x0"], kw["tol"], kw["max_iter"])[0]
+            return problem.solve(kw["phi"], kw["q_known"], kw["x0"], tol=kw["tol"],
+                                 max_iter=kw["max_iter"])[0]
 
         def cold():
-            return problem.solve(kw["phi"], kw["q_known"], np.zeros_like(kw["x0"]), kw["tol"],
-                                 kw["max_iter"])[0]
+            return problem.solve(kw["phi"], kw["q_known"], np.zeros_like(kw["x0"]),
+                                 tol=kw["tol"], max_iter=kw["max_iter"])[0]
 
         t_warm, r_warm = time_best(warm, args.repeats)
         t_cold, r_cold = time_best(cold, args.repeats)

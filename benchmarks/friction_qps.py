@@ -59,11 +59,11 @@ def capture(dim: int, cells: int, t_end: float, yield_set: str = "cone") -> dict
     calls = []
     original = friction_module.FrictionProblem.solve
 
-    def recording(self, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, coupled=None, rtol=0.0,
-                  **kw):
+    def recording(self, q_p, alpha, p_cell, p_wall, x0, *, tol, rtol=0.0, max_iter,
+                  coupled=None, **kw):
         bounds = []
-        res, q = original(self, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, coupled, rtol,
-                          bounds_out=bounds, **kw)
+        res, q = original(self, q_p, alpha, p_cell, p_wall, x0, tol=tol, rtol=rtol,
+                          max_iter=max_iter, coupled=coupled, bounds_out=bounds, **kw)
         calls.append((self, [np.array(a) for a in q_p], bounds[0], np.array(x0), res, rtol))
         return res, q
 

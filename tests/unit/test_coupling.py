@@ -206,8 +206,9 @@ def test_compiled_coupled_pressure_solve_matches_mprgp(d):
     def apply(v):
         return term.apply_into(v, prob.apply_A(v))
     for rtol in (0.0, 0.01):
-        ref = prob.solve_python(apply, prob.norm_A + term.norm, b, x0, 1e-9, 5000, rtol)
-        got = prob.solve_compiled(b, x0, 1e-9, 5000, rtol, term)
+        ref = prob.solve_python(apply, prob.norm_A + term.norm, b, x0, tol=1e-9, rtol=rtol,
+                                max_iter=5000)
+        got = prob.solve_compiled(b, x0, tol=1e-9, rtol=rtol, max_iter=5000, coupled=term)
         assert got.iterations == ref.iterations > 3
         assert got.matvecs == ref.matvecs and got.converged == ref.converged
         assert np.allclose(got.x, ref.x, rtol=0, atol=1e-12)

@@ -32,8 +32,9 @@ def test_density_correction_counts_the_body_volume():
     over-fill is removed in both."""
     corr, phi, coupling = _overfull_row_against_a_disc()
     y0 = np.zeros(corr.problem.packing.size)
-    _, blind = corr.face_displacement(phi, y0, 1e-10, 5000)
-    res, seen = corr.face_displacement(phi, y0, 1e-10, 5000, coupling.phi_solid)
+    _, blind = corr.face_displacement(phi, y0, tol=1e-10, max_iter=5000)
+    res, seen = corr.face_displacement(phi, y0, tol=1e-10, max_iter=5000,
+                                       phi_solid=coupling.phi_solid)
     assert res.converged
 
     def inflow(disp):

@@ -81,8 +81,10 @@ def test_solve_on_support_equals_solve_over_all_unknowns(monkeypatch):
         m = fp.bounds(0.5, p, p_wall)
         assert 0 < np.count_nonzero(m) < m.size
         x0 = np.random.default_rng(3).standard_normal(fp.packing.size) * 0.1
-        full, q_full = fp.solve(q_p, 0.5, p, p_wall, x0, 1e-10, 20000, support=False)
-        part, q_part = fp.solve(q_p, 0.5, p, p_wall, x0, 1e-10, 20000, support=True)
+        full, q_full = fp.solve(q_p, 0.5, p, p_wall, x0, tol=1e-10, max_iter=20000,
+                                support=False)
+        part, q_part = fp.solve(q_p, 0.5, p, p_wall, x0, tol=1e-10, max_iter=20000,
+                                support=True)
         assert full.converged and part.converged
         assert np.all(part.x[m == 0] == 0.0)
         # same problem: the KKT residual of the support solution over all unknowns is small
@@ -132,7 +134,8 @@ def test_compiled_support_loop_matches_apgd():
         for rtol in (0.0, 0.01):
             ref = apgd(op, b, fp.projector(m_s, n_triples or None), x0, tol=1e-9,
                        max_iter=5000, rtol=rtol, lipschitz=fp.lipschitz)
-            got = op.solve(b, m_s, n_triples, x0, 1e-9, rtol, 5000, fp.lipschitz)
+            got = op.solve(b, m_s, n_triples, x0, tol=1e-9, rtol=rtol, max_iter=5000,
+                           lipschitz=fp.lipschitz)
             assert got.iterations == ref.iterations > 5
             assert got.matvecs == ref.matvecs and got.converged == ref.converged
             assert np.allclose(got.x, ref.x, rtol=0, atol=1e-13)
@@ -190,13 +193,14 @@ def _captured_coupled_qps(d, yield_set="box"):
     calls = []
     solve = FrictionProblem.solve
 
-    def record(self, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, coupled=None, rtol=0.0,
+    def record(self, q_p, alpha, p_cell, p_wall, x0, *, tol, rtol=0.0, max_iter, coupled=None,
                **kw):
         if coupled is not None:
             calls.append((self, [q.copy() for q in q_p], alpha, p_cell.copy(),
                           [p.copy() for p in p_wall], np.array(x0, copy=True), tol, max_iter,
                           coupled, rtol))
-        return solve(self, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, coupled, rtol, **kw)
+        return solve(self, q_p, alpha, p_cell, p_wall, x0, tol=tol, rtol=rtol, max_iter=max_iter,
+                     coupled=coupled, **kw)
     FrictionProblem.solve = record
     try:
         for _ in range(2):
@@ -242,11 +246,12 @@ def test_compiled_coupled_friction_solve_matches_apgd(d, yield_set, monkeypatch)
         # (the cone's cells are inert only with all 2 / 5 components: none in 3D here)
         assert term.norm > 0 and not term.inert.all()
         assert term.inert.any() or (yield_set == "cone" and d == 3)
-        args = (q_p, alpha, p_cell, p_wall, x0, tol, max_iter, term, rtol)
+        args = (q_p, alpha, p_cell, p_wall, x0)
+        kw = dict(tol=tol, rtol=rtol, max_iter=max_iter, coupled=term)
         before = len(python_runs)
-        got, q_got = fp.solve(*args, support=False)        # ``solve_coupled``
+        got, q_got = fp.solve(*args, **kw, support=False)  # ``solve_coupled``
         assert len(python_runs) == before                  # no Python loop on this path
-        ref, q_ref = fp.solve(*args, compiled=False)
+        ref, q_ref = fp.solve(*args, **kw, compiled=False)
         assert len(python_runs) == before + 1
         _assert_same_solve(got, q_got, ref, q_ref, 1e-12, 1e-12)
 
@@ -294,10 +299,11 @@ def test_coupled_friction_solve_on_support_equals_solve_over_all_unknowns(d, yie
         assert np.abs(ref).max() > 0
         assert np.allclose(out, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
 
-        args = (q_p, alpha, p_cell, p_wall, x0, tol, max_iter, term, rtol)
+        args = (q_p, alpha, p_cell, p_wall, x0)
+        kw = dict(tol=tol, rtol=rtol, max_iter=max_iter, coupled=term)
         del runs[:]
-        part, q_part = fp.solve(*args)
-        full, q_full = fp.solve(*args, support=False)
+        part, q_part = fp.solve(*args, **kw)
+        full, q_full = fp.solve(*args, **kw, support=False)
         # the same step, coupled both times; the first on the support only
         step = 1.0 / (fp.lipschitz + term.norm_on(m > 0))
         assert [r[:2] for r in runs] == [(True, step), (True, step)]

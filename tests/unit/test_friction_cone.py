@@ -162,7 +162,8 @@ def test_cone_solve_matches_clarabel(shape, support, monkeypatch):
     monkeypatch.setitem(friction.SUPPORT_FRACTION_MAX, len(shape), 1.0 if support else 0.0)
     cp, p, p_wall, q_p = _case(shape)
     alpha = 0.4
-    res, q = cp.solve(q_p, alpha, p, p_wall, np.zeros(cp.packing.size), 1e-11, 200000)
+    res, q = cp.solve(q_p, alpha, p, p_wall, np.zeros(cp.packing.size), tol=1e-11,
+                      max_iter=200000)
     m = cp.bounds(alpha, p, p_wall)
     x_ref, f_ref = _clarabel_solution(cp, q_p, m)
     qf = np.concatenate([f.ravel() for f in q])

@@ -353,8 +353,9 @@ def test_compiled_pressure_mprgp_matches_mprgp():
             b = prob.rhs(phi, q)
             x0 = np.clip(rng.standard_normal(b.size), 0, None)
             for rtol in (0.0, 0.01):
-                ref = prob.solve_python(prob.apply_A, prob.norm_A, b, x0, 1e-9, 5000, rtol)
-                got = prob.solve_compiled(b, x0, 1e-9, 5000, rtol)
+                ref = prob.solve_python(prob.apply_A, prob.norm_A, b, x0, tol=1e-9, rtol=rtol,
+                                        max_iter=5000)
+                got = prob.solve_compiled(b, x0, tol=1e-9, rtol=rtol, max_iter=5000)
                 assert got.iterations == ref.iterations > 3
                 assert got.matvecs == ref.matvecs and got.converged == ref.converged
                 assert np.allclose(got.x, ref.x, rtol=0, atol=1e-12)
@@ -362,6 +363,6 @@ def test_compiled_pressure_mprgp_matches_mprgp():
                 assert prob.variable.size < b.size
             full = mprgp(prob.apply_A, b, prob.lower, prob.upper, x0, tol=1e-11,
                          max_iter=20000, norm_A=prob.norm_A)
-            got = prob.solve_compiled(b, x0, 1e-11, 20000)
+            got = prob.solve_compiled(b, x0, tol=1e-11, max_iter=20000)
             assert full.converged and got.converged
             assert np.allclose(got.x, full.x, rtol=0, atol=1e-8)

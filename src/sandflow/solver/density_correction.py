@@ -32,7 +32,7 @@ class DensityCorrection:
         self.mask = mask
         self.problem = PressureProblem(mask, walls=False)
 
-    def face_displacement(self, phi, y0, tol, max_iter, phi_solid=None, rtol=0.0):
+    def face_displacement(self, phi, y0, *, tol, rtol=0.0, max_iter, phi_solid=None):
         """Solve for y (to the KKT residual tol, or rtol times the residual at y0: see ``qp``);
         return (QPResult, face displacements [cells]).
 
@@ -44,7 +44,7 @@ class DensityCorrection:
         room = phi if phi_solid is None else occupied(phi, phi_solid)
         res, q = self.problem.solve(room, [np.zeros(self.mask.grid.face_shape(a))
                                            for a in range(self.mask.grid.dim)],
-                                    y0, tol, max_iter, rtol=rtol)
+                                    y0, tol=tol, rtol=rtol, max_iter=max_iter)
         disp = []
         for a in range(self.mask.grid.dim):
             padded = pad_axis(phi, a)

@@ -173,7 +173,7 @@ class SupportOperator:
         return csr_normal_apply(self.indptr, self.indices, self.data,
                                 np.ascontiguousarray(x, dtype=np.float64))
 
-    def solve(self, b, m, n_triples, x0, tol, rtol, max_iter, lipschitz,
+    def solve(self, b, m, n_triples, x0, *, tol, rtol=0.0, max_iter, lipschitz,
               check_every=5, ball_k=0) -> QPResult:
         """``qp.apgd`` on min 1/2 x^T A2_SS x + b^T x over the traceless box of bound m (its
         first 3 n_triples entries the diagonal triples; n_triples = 0: the box |x| <= m; with
@@ -182,8 +182,9 @@ class SupportOperator:
         x, it, matvecs, res, tol_used = apgd_csr(
             self.indptr, self.indices, self.data, np.ascontiguousarray(b, dtype=np.float64),
             np.ascontiguousarray(m, dtype=np.float64), int(n_triples),
-            np.ascontiguousarray(x0, dtype=np.float64), 1.0 / float(lipschitz), float(tol),
-            float(rtol), int(max_iter), int(check_every), int(ball_k))
+            np.ascontiguousarray(x0, dtype=np.float64), 1.0 / float(lipschitz), tol=float(tol),
+            rtol=float(rtol), max_iter=int(max_iter), check_every=int(check_every),
+            ball_k=int(ball_k))
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used))
 
@@ -357,7 +358,7 @@ class FrictionProblem:
         # projector reads the triple's bound from the first block
         return TracelessBoxProjector(m, self.packing.sizes[0] // 3 if n_cells is None else n_cells)
 
-    def solve(self, q_p, alpha, p_cell, p_wall, x0, tol, max_iter, coupled=None, rtol=0.0,
+    def solve(self, q_p, alpha, p_cell, p_wall, x0, *, tol, rtol=0.0, max_iter, coupled=None,
               support=True, compiled=True, phi=None, wall_mu=None, bounds_out=None):
         """Returns (QPResult, face flux q = q_p + D2 s) (without the coupling's share in q).
 
@@ -383,24 +384,25 @@ class FrictionProblem:
             lipschitz += coupled.norm_on(m > 0)
         few_loaded = np.count_nonzero(m) <= SUPPORT_FRACTION_MAX[self.mask.grid.dim] * m.size
         if support and few_loaded and (coupled is None or compiled):
-            res = self._solve_on_support(q_p, m, x0, tol, max_iter, rtol, coupled, lipschitz)
+            res = self._solve_on_support(q_p, m, x0, tol=tol, rtol=rtol, max_iter=max_iter,
+                                         coupled=coupled, lipschitz=lipschitz)
         elif (coupled is not None or self.ball_k > 0) and compiled:
             # the cone (``friction_cone``) always runs its compiled loop: its product composes
             # three kernels, whose temporaries the loop allocates once
-            res = self.solve_coupled(self.div_adjoint(q_p), m, x0, tol, rtol, max_iter, coupled,
-                                     lipschitz=lipschitz)
+            res = self.solve_coupled(self.div_adjoint(q_p), m, x0, tol=tol, rtol=rtol,
+                                     max_iter=max_iter, coupled=coupled, lipschitz=lipschitz)
         else:
             if coupled is None:
                 apply = self.apply_A
             else:
                 def apply(v):
                     return coupled.apply_into(v, self.apply_A(v))
-            res = apgd(apply, self.div_adjoint(q_p), self.projector(m), x0, tol=tol,
-                       max_iter=max_iter, rtol=rtol, lipschitz=lipschitz)
+            res = apgd(apply, self.div_adjoint(q_p), self.projector(m), x0, tol=tol, rtol=rtol,
+                       max_iter=max_iter, lipschitz=lipschitz)
         ds = self.div(res.x)
         return res, [a + b_ for a, b_ in zip(q_p, ds)]
 
-    def solve_coupled(self, b, m, x0, tol, rtol, max_iter, coupled, check_every=5,
+    def solve_coupled(self, b, m, x0, *, tol, rtol=0.0, max_iter, coupled, check_every=5,
                       support=None, n_triples=None, lipschitz=None) -> QPResult:
         """``qp.apgd`` on min 1/2 x^T (A2 + D^T E D) x + b^T x over all packed unknowns, feasible
         set of bound m (``projector(m)``: in 3D every cell's diagonal triple traceless), step
@@ -425,30 +427,28 @@ class FrictionProblem:
         support's columns (``SupportOperator``: 44 + 15 us for the stencil with the scatter and
         gather, 120 us for the CSR product, 55,135 nonzeros): with it the support path took
         0.240 ms per iteration, no gain."""
+        var, n_full = (None, 0) if support is None else (support, self.packing.size)
+        if support is None:
+            n_triples = self._n_cells_sets()
         if coupled is None:
             terms = NO_COUPLING
-            sub = () if support is None else (support, self.packing.size)
-            if support is None:
-                n_triples = self._n_cells_sets()
         elif support is None:
-            n_triples = self._n_cells_sets()
-            terms, sub = coupled.kernel_arrays(), ()
+            terms = coupled.kernel_arrays()
         else:
-            terms, sub = coupled.restricted(support), (support, self.packing.size)
+            terms = coupled.restricted(support)
         if lipschitz is None:
             lipschitz = self.lipschitz + (0.0 if coupled is None else coupled.norm)
         x, it, matvecs, res, tol_used = apgd_stencil(
             *self._flat_args, coupled is not None, terms,
             np.ascontiguousarray(b, dtype=np.float64), np.ascontiguousarray(m, dtype=np.float64),
             int(n_triples), np.ascontiguousarray(x0, dtype=np.float64),
-            1.0 / lipschitz,
-            float(tol), float(rtol), int(max_iter),
-            int(check_every), *sub, ball_k=self.ball_k, interior=self._cone_interior,
-            n_box=self._n_box)
+            1.0 / lipschitz, tol=float(tol), rtol=float(rtol), max_iter=int(max_iter),
+            check_every=int(check_every), var=var, n_full=n_full, ball_k=self.ball_k,
+            interior=self._cone_interior, n_box=self._n_box)
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used))
 
-    def _solve_on_support(self, q_p, m, x0, tol, max_iter, rtol, coupled=None,
+    def _solve_on_support(self, q_p, m, x0, *, tol, rtol=0.0, max_iter, coupled=None,
                           lipschitz=None) -> QPResult:
         """The QP over the unknowns of positive bound only (without ``coupled``: by
         ``SupportOperator``, b_S = G_S^T q_p); the others are 0. The diagonal triples keep
@@ -472,12 +472,12 @@ class FrictionProblem:
             op = SupportOperator(self.matrix, support)
             b_s = op.adjoint(np.concatenate([np.asarray(f, dtype=np.float64).ravel()
                                              for f in q_p]))
-            res = op.solve(b_s, m_s, n_triples, x0_s, tol, rtol, max_iter, self.lipschitz,
-                           ball_k=self.ball_k)
+            res = op.solve(b_s, m_s, n_triples, x0_s, tol=tol, rtol=rtol, max_iter=max_iter,
+                           lipschitz=self.lipschitz, ball_k=self.ball_k)
         else:
-            res = self.solve_coupled(self.div_adjoint(q_p)[support], m_s, x0_s, tol, rtol,
-                                     max_iter, coupled, support=support, n_triples=n_triples,
-                                     lipschitz=lipschitz)
+            res = self.solve_coupled(self.div_adjoint(q_p)[support], m_s, x0_s, tol=tol,
+                                     rtol=rtol, max_iter=max_iter, coupled=coupled,
+                                     support=support, n_triples=n_triples, lipschitz=lipschitz)
         x[support] = res.x
         return QPResult(x=x, iterations=res.iterations, matvecs=res.matvecs,
                         residual=res.residual, converged=res.converged)

@@ -113,7 +113,7 @@ class PressureProblem:
         x[self.variable] = x_variable
         return x
 
-    def solve_python(self, apply, norm, b, x0, tol, max_iter, rtol=0.0) -> QPResult:
+    def solve_python(self, apply, norm, b, x0, *, tol, rtol=0.0, max_iter) -> QPResult:
         """``qp.mprgp`` on min 1/2 p^T A p + b^T p, lower <= p <= upper, over the variable
         entries only (the fixed ones are 0 at every feasible point, so it is the same problem);
         apply: the full A (A1, or A1 plus a coupling term), norm: an upper bound of ||A||."""
@@ -122,11 +122,11 @@ class PressureProblem:
         def apply_variable(v):
             return apply(self._full(v))[var]
         res = mprgp(apply_variable, np.asarray(b)[var], self._lower_v, self._upper_v,
-                    np.asarray(x0)[var], tol=tol, max_iter=max_iter, rtol=rtol, norm_A=norm)
+                    np.asarray(x0)[var], tol=tol, rtol=rtol, max_iter=max_iter, norm_A=norm)
         return QPResult(x=self._full(res.x), iterations=res.iterations, matvecs=res.matvecs,
                         residual=res.residual, converged=res.converged)
 
-    def solve_compiled(self, b, x0, tol, max_iter, rtol=0.0, coupled=None) -> QPResult:
+    def solve_compiled(self, b, x0, *, tol, rtol=0.0, max_iter, coupled=None) -> QPResult:
         """``solve_python`` with A = A1 (plus the coupling term ``coupled``, a
         ``coupling.CoupledTerm``, when given) as one compiled loop (``qp_kernels.mprgp_pressure``:
         the same steps and iterates; expansion step 1.9 / (norm_A + coupled.norm))."""
@@ -151,7 +151,7 @@ class PressureProblem:
         c[: phi.size] += 1.0 - phi.ravel()
         return c
 
-    def solve(self, phi, q_known, x0, tol, max_iter, coupled=None, rtol=0.0):
+    def solve(self, phi, q_known, x0, *, tol, rtol=0.0, max_iter, coupled=None):
         """Returns (QPResult, total face flux q = q_known - (1 + E) D1 p).
 
         coupled: optional rigid-body coupling term (``coupling.CoupledTerm``, kind "p"): its
@@ -160,7 +160,8 @@ class PressureProblem:
         of an inexact solve (see ``qp``)."""
         b = self.rhs(phi, q_known)
         if self._kernel is not None:
-            res = self.solve_compiled(b, x0, tol, max_iter, rtol, coupled)
+            res = self.solve_compiled(b, x0, tol=tol, rtol=rtol, max_iter=max_iter,
+                                      coupled=coupled)
         else:
             if coupled is None:
                 apply, norm = self.apply_A, self.norm_A
@@ -168,7 +169,7 @@ class PressureProblem:
                 def apply(v):
                     return coupled.apply_into(v, self.apply_A(v))
                 norm = self.norm_A + coupled.norm
-            res = self.solve_python(apply, norm, b, x0, tol, max_iter, rtol)
+            res = self.solve_python(apply, norm, b, x0, tol=tol, rtol=rtol, max_iter=max_iter)
         gp = self.grad(res.x)
         if coupled is not None:
             gp = [g + e for g, e in zip(gp, coupled.faces(gp))]

@@ -16,6 +16,13 @@ with A symmetric positive semi-definite and known only through ``apply_A(x) = A 
 
 Both report the natural (projected-gradient) KKT residual in the infinity norm,
 ``||x - P_C(x - (A x + b))||_inf``, which is zero exactly at the minimisers.
+
+One signature for every solve entry point of the QP family (these two, the compiled wrappers
+``qp_kernels.apgd_csr`` / ``apgd_stencil``, and the problems' ``PressureProblem.solve``,
+``FrictionProblem.solve``, ``DensityCorrection.face_displacement`` and their helpers): the
+problem data positionally, then the stopping rule as keyword-only arguments in the order
+``tol`` (absolute KKT tolerance), ``rtol`` (relative to the residual at the start, 0: off),
+``max_iter`` (the iteration cap), then the rest (step bounds, coupling term, options).
 """
 from __future__ import annotations
 
@@ -73,8 +80,8 @@ def _norm_estimate(A: _Counted, n: int, iters: int = 30) -> float:
 
 
 def mprgp(apply_A: ApplyA, b: np.ndarray, lower: np.ndarray, upper: np.ndarray, x0: np.ndarray, *,
-          tol: float = 1e-6, max_iter: int = 1000, norm_A: float | None = None,
-          rtol: float = 0.0) -> QPResult:
+          tol: float = 1e-6, rtol: float = 0.0, max_iter: int = 1000,
+          norm_A: float | None = None) -> QPResult:
     """Minimise ``1/2 x^T A x + b^T x`` subject to ``lower <= x <= upper`` by MPRGP.
 
     A is symmetric positive semi-definite (given as ``apply_A``); bounds may be -inf/+inf and
@@ -210,8 +217,9 @@ class _CallableProjector:
 
 
 def apgd(apply_A: ApplyA, b: np.ndarray, project, x0: np.ndarray, *,
-         tol: float = 1e-6, max_iter: int = 1000, lipschitz: float | None = None,
-         check_every: int = 5, rtol: float = 0.0, adaptive: bool = False) -> QPResult:
+         tol: float = 1e-6, rtol: float = 0.0, max_iter: int = 1000,
+         lipschitz: float | None = None, check_every: int = 5,
+         adaptive: bool = False) -> QPResult:
     """Minimise ``1/2 x^T A x + b^T x`` over a closed convex set C by restarted FISTA.
 
     A is symmetric positive semi-definite (given as ``apply_A``); C is given by its Euclidean

@@ -441,8 +441,8 @@ _NO_GRID = ((0, 0, 0), np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int8),
 _NOT_CONE = (False, np.zeros(0, dtype=np.int8), 0)
 
 
-def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_iter,
-             check_every, ball_k=0):
+def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, *, tol, rtol, max_iter,
+             check_every=5, ball_k=0):
     """``apgd_friction`` for A = G^T G (G in CSR form: indptr, indices, data)
     without coupling: ``qp.apgd``'s iterates over the traceless-box set of bound m (ball_k > 0:
     the ball set of n_triples balls). Returns (x, iterations, matvecs, residual, the tolerance
@@ -452,8 +452,8 @@ def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, tol, rtol, max_i
                          check_every)
 
 
-def apgd_stencil(shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, tol, rtol,
-                 max_iter, check_every, var=None, n_full=0, ball_k=0, interior=None, n_box=0):
+def apgd_stencil(shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, *, tol, rtol,
+                 max_iter, check_every=5, var=None, n_full=0, ball_k=0, interior=None, n_box=0):
     """``apgd_friction`` for A = A2 by the stencil (plus the coupling term ``cp`` when
     ``coupled``), over all unknowns, or when ``var`` is given over those of its (sorted)
     indices into the n_full unknowns only (b, m, x0 and ``cp`` indexed like var, the others

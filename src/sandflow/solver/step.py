@@ -273,8 +273,8 @@ def correct_density(model: Model, region: Region, state: State, fields: GridFiel
         phi = fields.phi
         while passes < s.density_passes and over > s.density_tol:
             res, face_disp = region.density.face_displacement(
-                phi, y0, s.density_tol_solve, s.max_qp_iterations, phi_solid,
-                DENSITY_PASS_RTOL if passes else 0.0)
+                phi, y0, tol=s.density_tol_solve, rtol=DENSITY_PASS_RTOL if passes else 0.0,
+                max_iter=s.max_qp_iterations, phi_solid=phi_solid)
             if passes == 0:
                 state.density_potential = region.paste_cells(res.x.reshape(grid.shape),
                                                              model.grid.shape)
@@ -376,9 +376,9 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
         if alpha > 0:
             # W (W q0 - W D1 p) + (B_s V - K_sp D1 p), with q0 already W q0
             q_p = coupling.friction_flux(q0, grad_p)
-            fres, _ = friction.solve(q_p, alpha, p_cell, p_wall, u, s.friction_tol,
-                                     s.max_qp_iterations, f_term, rtol, phi=fields.phi,
-                                     wall_mu=wall_mu)
+            fres, _ = friction.solve(q_p, alpha, p_cell, p_wall, u, tol=s.friction_tol,
+                                     rtol=rtol, max_iter=s.max_qp_iterations, coupled=f_term,
+                                     phi=fields.phi, wall_mu=wall_mu)
             u = fres.x
             stats.friction_iterations += fres.iterations
             stats.friction_residual = fres.residual
@@ -386,8 +386,8 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
         q_s = coupling.known_flux(q0)
         if alpha > 0:       # W D2 s + K_ps D2 s
             q_s = [a + b for a, b in zip(q_s, coupling.stress_flux(friction.div(u)))]
-        pres, q = pressure.solve(phi_total, q_s, p, s.pressure_tol, s.max_qp_iterations,
-                                 p_term, rtol)
+        pres, q = pressure.solve(phi_total, q_s, p, tol=s.pressure_tol, rtol=rtol,
+                                 max_iter=s.max_qp_iterations, coupled=p_term)
         p = pres.x
         stats.pressure_iterations += pres.iterations
         stats.pressure_residual = pres.residual
