@@ -17,7 +17,8 @@ import numpy as np
 
 from .solver.bodies import RigidBody
 from .solver.colliders import BoxCollider, MovingCollider
-from .solver.config import FLIP_BLENDS, CalibrationRangeError, Material, SolverSettings
+from .solver.config import (FLIP_BLENDS, CalibrationRangeError, FlipBlend, Material,
+                            SolverSettings, YieldSet)
 
 SCHEMA_VERSION = 1
 MAX_CELLS = 50_000_000
@@ -163,10 +164,11 @@ def parse_scene(data: dict) -> Scene:
     if yield_set not in Material.YIELD_SETS:
         raise SceneError(f"[material] yield = {yield_set!r}: must be one of "
                          + ", ".join(f'"{y}"' for y in Material.YIELD_SETS))
+    yield_set = YieldSet(yield_set)
     if "alpha" in mat and "friction_angle" in mat:
         raise SceneError("[material] alpha and friction_angle: give one of them, not both")
     if "friction_angle" in mat:
-        if yield_set == "cone":
+        if yield_set == YieldSet.CONE:
             angle = _number("material", "friction_angle", mat["friction_angle"], low=0,
                             high=80)
             alpha = Material.alpha_for_friction_angle(angle)
@@ -218,6 +220,9 @@ def _array(data, name):
 CHOICES = {"flip_blend": FLIP_BLENDS}
 """The allowed values of the string-valued [solver] keys."""
 
+ENUMS = {"flip_blend": FlipBlend}
+"""The closed set (``enum.StrEnum``) each string-valued [solver] key is parsed into."""
+
 
 def _parse_solver(sol: dict) -> SolverSettings:
     allowed = {f.name: f for f in fields(SolverSettings)}
@@ -237,7 +242,7 @@ def _parse_solver(sol: dict) -> SolverSettings:
             if value not in choices:
                 raise SceneError(f"[solver] {key} = {value!r}: must be one of "
                                  + ", ".join(f'"{c}"' for c in choices))
-            kwargs[key] = value
+            kwargs[key] = ENUMS[key](value)
         elif isinstance(default, int):
             kwargs[key] = int(_number("solver", key, value, low=1, integer=True))
         else:

@@ -5,8 +5,29 @@ These are immutable; the evolving arrays live in ``state.State``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
+
+
+class YieldSet(StrEnum):
+    """How the yield condition is discretised (``Material.yield_set``, the scene's
+    ``[material] yield``); the values are the scene file's strings."""
+
+    CONE = "cone"
+    """eq. 5.4 itself, sqrt(J2) <= mu p, one ball per cell (``friction_cone``; isotropic)."""
+    BOX = "box"
+    """the thesis's eq. 5.15, |s_ij| <= alpha p per component (``friction``; anisotropic)."""
+
+
+class FlipBlend(StrEnum):
+    """How the PIC/FLIP blend's ``flip_ratio`` is counted (``SolverSettings.flip_blend``, the
+    scene's ``[solver] flip_blend``); the values are the scene file's strings."""
+
+    STEP = "step"
+    """the FLIP fraction flip_ratio kept per step."""
+    TIME = "time"
+    """the FLIP fraction flip_ratio kept per ``flip_time`` seconds."""
 
 
 
@@ -16,25 +37,27 @@ class CalibrationRangeError(ValueError):
 
 @dataclass(frozen=True)
 class Material:
-    """Granular material.
-
-    density: rho_max, density of packed sand at rest [kg/m^3].
-    alpha: friction coefficient of the method text's Drucker-Prager form ||s||_F <= sqrt(3) alpha p
-        (eq. 5.4) [-]. alpha = 0 is a frictionless granular "liquid".
-    yield_set: how the yield condition is discretised. "cone": eq. 5.4 itself, sqrt(J2) <= mu p
-        with mu = sqrt(3/2) alpha, one ball per cell (``friction_cone``; isotropic). "box": the
-        thesis's eq. 5.15, |s_ij| <= alpha p per component (``friction``; anisotropic, weak in
-        extension; kept for comparison).
-    wall_friction: Coulomb coefficient of the domain walls and static colliders against the
-        sand, |tau| <= wall_friction sigma_n [-]; None: the sand's own (``mu``).
-    """
+    """Granular material (the scene's ``[material]``). Each field's docstring gives its meaning
+    and unit ([-]: dimensionless)."""
 
     density: float = 1600.0
+    """rho_max, the density of packed sand at rest [kg/m^3]."""
     alpha: float = 0.5
-    yield_set: str = "cone"
+    """Friction coefficient of the method text's Drucker-Prager form ||s||_F <= sqrt(3) alpha p
+    (eq. 5.4) [-]. alpha = 0 is a frictionless granular "liquid"."""
+    yield_set: YieldSet = YieldSet.CONE
+    """How the yield condition is discretised (a ``YieldSet``; scene key ``yield``; no unit).
+    "cone": eq. 5.4 itself, sqrt(J2) <= mu p with mu = sqrt(3/2) alpha, one ball per cell
+    (``friction_cone``; isotropic). "box": the thesis's eq. 5.15, |s_ij| <= alpha p per
+    component (``friction``; anisotropic, weak in extension; kept for comparison)."""
     wall_friction: float | None = None
+    """Coulomb coefficient of the domain walls and static colliders against the sand,
+    |tau| <= wall_friction sigma_n [-]; None: the sand's own (``mu``)."""
 
-    YIELD_SETS = ("cone", "box")
+    YIELD_SETS = tuple(YieldSet)
+
+    def __post_init__(self):
+        object.__setattr__(self, "yield_set", YieldSet(self.yield_set))
 
     @property
     def mu(self) -> float:
@@ -49,7 +72,7 @@ class Material:
         box's alpha, which is what the box always used)."""
         if self.wall_friction is not None:
             return float(self.wall_friction)
-        return self.mu if self.yield_set == "cone" else float(self.alpha)
+        return self.mu if self.yield_set == YieldSet.CONE else float(self.alpha)
 
     @staticmethod
     def alpha_for_friction_angle(angle_deg: float) -> float:
@@ -182,7 +205,7 @@ FLIP 0.95 at alpha = 0.4 and 0.5 stand 3.7 and 3.1 deg below it (the 2D FLIP row
 with the new correction than the 3D one)."""
 
 
-FLIP_BLENDS = ("step", "time")
+FLIP_BLENDS = tuple(FlipBlend)
 """The values of ``SolverSettings.flip_blend``."""
 
 FLIP_TIME = 1.0 / 240.0
@@ -195,78 +218,79 @@ default blend stays "step": docs/method.md, "Grid to particles", has the measure
 
 @dataclass(frozen=True)
 class SolverSettings:
-    """Numerical settings.
-
-    flip_ratio: FLIP fraction of the PIC/FLIP blend, 0 = PIC, 1 = pure FLIP [-]. Its meaning
-        depends on ``flip_blend``: the FLIP fraction kept per step ("step"), or per
-        ``flip_time`` seconds ("time"); see ``flip_fraction``.
-    flip_blend: "step" (default): every step keeps the fraction flip_ratio of FLIP, so the PIC
-        damping per second grows as dt shrinks (with h at a fixed cfl); "time": the FLIP fraction
-        per step is flip_ratio ** (dt / flip_time), so the damping is a rate, (1 - r)/dt ->
-        -ln(flip_ratio) / flip_time per second as dt -> 0, the same for every dt and h.
-    flip_time: the reference time t_ref of the "time" blend: a step of dt = flip_time keeps
-        flip_ratio of FLIP, as the "step" blend does at every dt [s].
-    flip_loose_phi: PIC where the sand is loose: a particle whose interpolated cell volume
-        fraction phi is below flip_loose_phi - 0.2 takes the PIC velocity, above flip_loose_phi
-        the blend's FLIP fraction, linear between; 0 turns it off [-].
-    cfl: largest distance a particle may travel in one step [cells].
-    max_dt: upper bound on the time step [s].
-    pressure_tol: natural KKT residual of the pressure QP, infinity norm, in volume fraction [-].
-    friction_tol: natural KKT residual of the friction QP, infinity norm, in scaled flux
-        (volume fraction x cells per step) [-]. 1e-4: the face flux converges far more slowly
-        than this residual (on a final-pass QP of the 1 m cube collapse the flux is 7.1e-4 from
-        the solution at 1e-4 and still 3.3e-4 at 1e-5, for 5x the iterations), both below the
-        staggered iteration's own change after its last pass (about 5e-3); the validation
-        cases friction_angle, repose and lube2005_collapse gave the same results within their
-        seed scatter at 1e-4 and 1e-5 (docs/method.md, QP solvers).
-    max_qp_iterations: cap on iterations of each QP solve.
-    staggered_iterations: cap on friction/pressure staggered projections per step.
-    staggered_tol: stop the staggered loop when the face flux changes less than this
-        (infinity norm, volume fraction x cells per step) [-].
-    staggered_inner_reduction: in the staggered passes before the last, each QP stops once its
-        KKT residual is below this fraction of its residual at the warm start (or below its
-        tolerance); the last pass is solved to pressure_tol and friction_tol. 0 solves every
-        pass to the full tolerances [-].
-    density_correction: apply the method text's eq. 5.14 where phi > 1 + density_tol.
-    density_tol: over-fill that triggers density correction [-].
-    density_tol_solve: KKT tolerance of the density-correction QP [-].
-    max_correction: largest density-correction displacement of a particle per pass [cells].
-    density_passes: cap on density-correction passes per step (each re-splats; they stop once
-        the largest over-fill is at most density_tol). 1 with a large pressure_overfill is
-        the single pass of sandflow before issue 13.
-    density_relaxation: the passes after the first move the particles by this multiple of
-        the QP's displacement, in (0, 2]: what the first pass leaves is over-fill at the scale of
-        a cell, of which the particle transfer (face -> particle interpolation, then the splat)
-        realises only about half; 2 removes 0.5-0.75 of it per pass, 1 0.25-0.5
-        (docs/method.md, Density correction).
-    pressure_overfill: largest over-fill the pressure QP sees: b1 = 1 - min(phi, 1 +
-        pressure_overfill), so over-fill the correction left is not expanded away within the
-        step as a velocity [-]. Default: density_tol's default.
-    active_region: work only on the box of cells around the particles (see ``region``).
-    region_margin: cells added around the particles' bounding box for the active region.
-    """
+    """Numerical settings (the scene's ``[solver]``: its keys are these fields' names). Each
+    field's docstring gives its meaning and unit ([-]: dimensionless)."""
 
     flip_ratio: float = 0.95
-    flip_blend: str = "step"
+    """FLIP fraction of the PIC/FLIP blend, 0 = PIC, 1 = pure FLIP [-]. Its meaning depends on
+    ``flip_blend``: the FLIP fraction kept per step ("step"), or per ``flip_time`` seconds
+    ("time"); see ``flip_fraction``."""
+    flip_blend: FlipBlend = FlipBlend.STEP
+    """How flip_ratio is counted (a ``FlipBlend``; no unit). "step" (default): every step keeps
+    the fraction flip_ratio of FLIP, so the PIC damping per second grows as dt shrinks (with h
+    at a fixed cfl); "time": the FLIP fraction per step is flip_ratio ** (dt / flip_time), so
+    the damping is a rate, (1 - r)/dt -> -ln(flip_ratio) / flip_time per second as dt -> 0, the
+    same for every dt and h."""
     flip_time: float = FLIP_TIME
+    """The reference time t_ref of the "time" blend: a step of dt = flip_time keeps flip_ratio
+    of FLIP, as the "step" blend does at every dt [s]."""
     flip_loose_phi: float = 0.0
+    """PIC where the sand is loose: a particle whose interpolated cell volume fraction phi is
+    below flip_loose_phi - 0.2 takes the PIC velocity, above flip_loose_phi the blend's FLIP
+    fraction, linear between; 0 turns it off [-]."""
     cfl: float = 0.5
+    """Largest distance a particle may travel in one step (L1 norm of its velocity) [cells]."""
     max_dt: float = 1.0 / 60.0
+    """Upper bound on the time step [s]."""
     pressure_tol: float = 1e-5
+    """Natural KKT residual of the pressure QP, infinity norm, in volume fraction [-]."""
     friction_tol: float = 1e-4
+    """Natural KKT residual of the friction QP, infinity norm, in scaled flux (volume fraction
+    x cells per step) [-]. 1e-4: the face flux converges far more slowly than this residual (on
+    a final-pass QP of the 1 m cube collapse the flux is 7.1e-4 from the solution at 1e-4 and
+    still 3.3e-4 at 1e-5, for 5x the iterations), both below the staggered iteration's own
+    change after its last pass (about 5e-3); the validation cases friction_angle, repose and
+    lube2005_collapse gave the same results within their seed scatter at 1e-4 and 1e-5
+    (docs/method.md, QP solvers)."""
     max_qp_iterations: int = 3000
+    """Cap on the iterations of each QP solve [iterations]."""
     staggered_iterations: int = 3
+    """Cap on the friction/pressure staggered projections per step [passes]."""
     staggered_tol: float = 1e-5
+    """Stop the staggered loop when the face flux changes less than this (infinity norm, volume
+    fraction x cells per step) [-]."""
     staggered_inner_reduction: float = 0.01
+    """In the staggered passes before the last, each QP stops once its KKT residual is below
+    this fraction of its residual at the warm start (or below its tolerance); the last pass is
+    solved to pressure_tol and friction_tol. 0 solves every pass to the full tolerances [-]."""
     density_correction: bool = True
+    """Apply the method text's eq. 5.14 where phi > 1 + density_tol (a switch; no unit)."""
     density_tol: float = 1e-3
+    """Over-fill that triggers the density correction, and that its passes aim for [-]."""
     density_tol_solve: float = 1e-4
+    """KKT tolerance of the density-correction QP [-]."""
     max_correction: float = 0.25
+    """Largest density-correction displacement of a particle per pass [cells]."""
     density_passes: int = 4
+    """Cap on density-correction passes per step (each re-splats; they stop once the largest
+    over-fill is at most density_tol) [passes]. 1 with a large pressure_overfill is the single
+    pass of sandflow before issue 13."""
     density_relaxation: float = 2.0
+    """The passes after the first move the particles by this multiple of the QP's displacement,
+    in (0, 2] [-]: what the first pass leaves is over-fill at the scale of a cell, of which the
+    particle transfer (face -> particle interpolation, then the splat) realises only about
+    half; 2 removes 0.5-0.75 of it per pass, 1 0.25-0.5 (docs/method.md, Density correction)."""
     pressure_overfill: float = 1e-3
+    """Largest over-fill the pressure QP sees: b1 = 1 - min(phi, 1 + pressure_overfill), so
+    over-fill the correction left is not expanded away within the step as a velocity [-].
+    Default: density_tol's default."""
     active_region: bool = True
+    """Work only on the box of cells around the particles (``region``; a switch; no unit)."""
     region_margin: int = 3
+    """Cells added around the particles' bounding box for the active region [cells]."""
+
+    def __post_init__(self):
+        object.__setattr__(self, "flip_blend", FlipBlend(self.flip_blend))
 
     def flip_fraction(self, dt: float) -> float:
         """FLIP fraction r of the step's blend v = r v_flip + (1 - r) v_pic.
@@ -275,6 +299,6 @@ class SolverSettings:
         n steps of dt / n keep the same FLIP share of the velocity history as one step of dt:
         r(dt/2)^2 = r(dt). Pure PIC (0) and pure FLIP (1) are the same in both modes."""
         r = float(self.flip_ratio)
-        if self.flip_blend == "step" or r <= 0.0 or r >= 1.0:
+        if self.flip_blend == FlipBlend.STEP or r <= 0.0 or r >= 1.0:
             return r
         return r ** (float(dt) / self.flip_time)

@@ -46,6 +46,7 @@ solvers add it to their own fused products.
 """
 from __future__ import annotations
 
+from enum import StrEnum
 from functools import cached_property
 
 import numba as nb
@@ -55,6 +56,20 @@ from .density_correction import occupied
 from .grid import Grid, SolidMask
 from .operator_kernels import coupled_apply
 from .transfer import gather_face_vectors
+
+
+class Rows(StrEnum):
+    """Which velocity rows of B a product takes: the friction's (B_s = B, value "s") or the
+    pressure's (B_p: a sphere's rotation columns zeroed, value "p"). Also names the QP whose
+    coupling term a ``CoupledTerm`` is (friction: A2, pressure: A1)."""
+
+    FRICTION = "s"
+    PRESSURE = "p"
+
+    @property
+    def part(self) -> int:
+        """The index of these rows in a ``Coupling.parts`` entry (idx, phi, rows_s, rows_p)."""
+        return 2 if self is Rows.FRICTION else 3
 
 
 def _velocity_rows(r: np.ndarray, axis: int) -> np.ndarray:
@@ -107,10 +122,12 @@ class CoupledTerm:
     x^T D^T W^k D x = sum_f W_f^k (D x)_f^2 <= ||D x||^2 <= base ||x||^2 because 0 <= W <= 1,
     while x^T D^T K D x <= norm ||x||^2; so x^T A x <= (base + norm) ||x||^2."""
 
-    def __init__(self, coupling: "Coupling", problem, kind: str):
+    def __init__(self, coupling: "Coupling", problem, kind: Rows):
         grid = coupling.grid
-        r = 2 if kind == "s" else 3
-        weight = coupling._w2 if kind == "s" else coupling._w1
+        kind = Rows(kind)
+        friction = kind is Rows.FRICTION
+        r = kind.part
+        weight = coupling._w2 if friction else coupling._w1
         faces = [np.unique(np.concatenate([parts[a][0] for parts in coupling.parts]))
                  for a in range(grid.dim)]
         start = np.concatenate([[0], np.cumsum([f.size for f in faces])])
@@ -140,8 +157,8 @@ class CoupledTerm:
         touched, C = self.columns()
         self._touched, self._C = touched, C
         self.norm = self._norm(C)
-        self.inert = self._inert(problem, touched, C) if kind == "s" else None
-        self.faces = coupling.friction_extra if kind == "s" else coupling.pressure_extra
+        self.inert = self._inert(problem, touched, C) if friction else None
+        self.faces = coupling.friction_extra if friction else coupling.pressure_extra
         """E f on full face fields (the NumPy operator; for the fluxes after a solve)."""
 
     def columns(self):
@@ -463,9 +480,9 @@ class Coupling:
         return tuple(np.where(ok, n / safe, p) for n, p in zip(num, plain))
 
     # ------------------------------------------------------------------ operators
-    # kind: "s" (friction rows, B_s = B) or "p" (pressure rows, B_p)
+    # kind: a ``Rows`` (or its value): Rows.FRICTION (B_s = B) or Rows.PRESSURE (B_p)
     def _bt(self, parts, faces, kind) -> np.ndarray:
-        r = 2 if kind == "s" else 3
+        r = Rows(kind).part
         g = np.zeros(parts[0][2].shape[1])
         for part, f in zip(parts, faces):
             _gather(np.ascontiguousarray(f).ravel(), part[0], part[1], part[r], g)
@@ -473,7 +490,7 @@ class Coupling:
 
     def _add_b(self, out, velocities, kind) -> list[np.ndarray]:
         """out[a] += (B V)_a for the bodies' velocities V (skipping None; out C-contiguous)."""
-        r = 2 if kind == "s" else 3
+        r = Rows(kind).part
         for parts, V in zip(self.parts, velocities):
             if V is None:
                 continue
@@ -485,29 +502,29 @@ class Coupling:
     def _zeros(self):
         return [np.zeros(self.grid.face_shape(a)) for a in range(self.grid.dim)]
 
-    def BT(self, faces, kind="s") -> list[np.ndarray]:
+    def BT(self, faces, kind=Rows.FRICTION) -> list[np.ndarray]:
         """B_b^T f for each body: generalized sums sum_f phi_s,f f_f (e_a, r x e_a)."""
         return [self._bt(parts, faces, kind) for parts in self.parts]
 
-    def B(self, velocities, kind="s") -> list[np.ndarray]:
+    def B(self, velocities, kind=Rows.FRICTION) -> list[np.ndarray]:
         """Face field sum_b phi_s,f (v + w x r)_a."""
         return self._add_b(self._zeros(), velocities, kind)
 
-    def _add_k(self, out, faces, kinds="ss"):
-        """out += K faces with K = rho h^d B_x M^-1 B_y^T, kinds = "xy" (skipping kinematic
-        bodies, M^-1 = 0)."""
+    def _add_k(self, out, faces, kinds=(Rows.FRICTION, Rows.FRICTION)):
+        """out += K faces with K = rho h^d B_x M^-1 B_y^T, kinds = (x, y), two ``Rows`` (or a
+        string of their values, "sp"), skipping kinematic bodies (M^-1 = 0)."""
         dv = [self.rho_hd * (m @ self._bt(parts, faces, kinds[1])) if m.any() else None
               for parts, m in zip(self.parts, self.minv)]
         return self._add_b(out, dv, kinds[0])
 
-    def K(self, faces, kinds="ss") -> list[np.ndarray]:
-        """rho h^d B_x M^-1 B_y^T faces (kinds "xy"; "ss": friction, "pp": pressure, "sp",
-        "ps": the cross terms of the staggered projections)."""
+    def K(self, faces, kinds=(Rows.FRICTION, Rows.FRICTION)) -> list[np.ndarray]:
+        """rho h^d B_x M^-1 B_y^T faces (kinds (x, y), ``Rows``: friction-friction K_s,
+        pressure-pressure K_p, and the cross terms K_sp, K_ps of the staggered projections)."""
         return self._add_k(self._zeros(), faces, kinds)
 
-    def body_flux(self, velocities=None, kind="p") -> list[np.ndarray]:
+    def body_flux(self, velocities=None, kind=Rows.PRESSURE) -> list[np.ndarray]:
         """(dt/h) B V: the bodies' volume-fraction flux for the given (default: predicted)
-        velocities; kind "p": what the constraint sees, "s": the flux of the friction's energy
+        velocities; Rows.PRESSURE: what the constraint sees, Rows.FRICTION: the flux of the friction's energy
         term (eq. 5.26)."""
         vel = self.v_pred if velocities is None else velocities
         f = self.dt / self.grid.cell_size
@@ -516,22 +533,25 @@ class Coupling:
     def velocity_change(self, pressure_impulse, friction_impulse=None) -> list[np.ndarray]:
         """dV_b = M_b^-1 J_b for the scaled face impulses f_p = -D1 p and f_s = D2 s:
         J = (rho h^(d+1) / dt) (B_p^T f_p + B_s^T f_s)."""
-        g = self.BT(pressure_impulse, "p")
+        g = self.BT(pressure_impulse, Rows.PRESSURE)
         if friction_impulse is not None:
-            g = [a + b for a, b in zip(g, self.BT(friction_impulse, "s"))]
+            g = [a + b for a, b in zip(g, self.BT(friction_impulse, Rows.FRICTION))]
         return [self.impulse_scale * (m @ x) for m, x in zip(self.minv, g)]
 
     def pressure_extra(self, faces):
         """(W - 1) f + K_p f (the coupling part of A1 between D1^T and D1)."""
-        return self._add_k([w1 * f for w1, f in zip(self._w1, faces)], faces, "pp")
+        return self._add_k([w1 * f for w1, f in zip(self._w1, faces)], faces,
+                           (Rows.PRESSURE, Rows.PRESSURE))
 
     def friction_extra(self, faces):
         """(W^2 - 1) f + K_s f (the coupling part of A2 between D2^T and D2)."""
-        return self._add_k([w2 * f for w2, f in zip(self._w2, faces)], faces, "ss")
+        return self._add_k([w2 * f for w2, f in zip(self._w2, faces)], faces,
+                           (Rows.FRICTION, Rows.FRICTION))
 
-    def term(self, problem, kind: str) -> CoupledTerm:
-        """The fused coupling part D^T E D of ``problem``'s QP matrix (kind "p": the pressure,
-        E = (W - 1) + K_p; "s": the friction, E = (W^2 - 1) + K_s), see ``CoupledTerm``."""
+    def term(self, problem, kind: Rows) -> CoupledTerm:
+        """The fused coupling part D^T E D of ``problem``'s QP matrix (Rows.PRESSURE: the
+        pressure, E = (W - 1) + K_p; Rows.FRICTION: the friction, E = (W^2 - 1) + K_s), see
+        ``CoupledTerm``."""
         return CoupledTerm(self, problem, kind)
 
     # ------------------------------------------------------------------ the step's algebra
@@ -539,7 +559,8 @@ class Coupling:
     def terms(self, pressure, friction, alpha: float) -> tuple:
         """The fused coupling parts of A1 and A2 (``term``) for the pressure and friction
         problems of the region, the friction's None without friction (alpha = 0)."""
-        return self.term(pressure, "p"), (self.term(friction, "s") if alpha > 0 else None)
+        return (self.term(pressure, Rows.PRESSURE),
+                self.term(friction, Rows.FRICTION) if alpha > 0 else None)
 
     def occupied(self, phi: np.ndarray) -> np.ndarray:
         """The occupied volume fraction the pressure constraint sees: phi + phi_s, the overlap
@@ -552,7 +573,7 @@ class Coupling:
 
     @cached_property
     def _energy_body_flux(self) -> list[np.ndarray]:
-        return self.body_flux(kind="s")
+        return self.body_flux(kind=Rows.FRICTION)
 
     def sand_flux(self, q) -> list[np.ndarray]:
         """W q: the sand's flux through a face is the open fraction W of it."""
@@ -563,7 +584,8 @@ class Coupling:
         W (q0 - W D1 p) + (B_s V - K_sp D1 p), for the sand's flux q0 (already W q0, from
         ``sand_flux``) and grad_p = D1 p."""
         return [w * (a - w * g) + qb - kg for w, a, g, qb, kg in
-                zip(self.W, q0, grad_p, self._energy_body_flux, self.K(grad_p, "sp"))]
+                zip(self.W, q0, grad_p, self._energy_body_flux,
+                    self.K(grad_p, (Rows.FRICTION, Rows.PRESSURE)))]
 
     def known_flux(self, q0) -> list[np.ndarray]:
         """The known flux of the pressure constraint: the sand's q0 (W q0) and the bodies' B_p V."""
@@ -571,7 +593,8 @@ class Coupling:
 
     def stress_flux(self, ds) -> list[np.ndarray]:
         """The flux change W D2 s + K_ps D2 s of a stress's divergence ds = D2 s."""
-        return [w * d_ + e for w, d_, e in zip(self.W, ds, self.K(ds, "ps"))]
+        return [w * d_ + e for w, d_, e in
+                zip(self.W, ds, self.K(ds, (Rows.PRESSURE, Rows.FRICTION)))]
 
     def update_bodies(self, bodies, body_dv) -> None:
         """Set the dynamic ``bodies``' velocities to their predicted ones plus ``body_dv``

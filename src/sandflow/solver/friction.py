@@ -28,6 +28,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
+from .config import YieldSet
 from .grid import SolidMask, pad_axis, take
 from .operator_kernels import csr_normal_apply, csr_transpose_apply, face_classes, friction_apply_2d, friction_apply_3d
 from .operators import stress_div, stress_div_adjoint
@@ -192,7 +193,7 @@ class SupportOperator:
 class FrictionProblem:
     """The friction QP on one solid mask (matrix-free), box yield set (module docstring)."""
 
-    yield_set = "box"
+    yield_set = YieldSet.BOX
     ball_k = 0                  # the cone's ball size (``friction_cone``); 0: box / triples
     _cone_interior = None       # the cone's interior-edge flags for the compiled stencil
     _n_box = 0                  # the cone's box-layout size (the layout its product composes)

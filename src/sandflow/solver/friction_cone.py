@@ -49,6 +49,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
+from .config import YieldSet
 from .friction import FrictionProblem, edge_pressure
 from .grid import SolidMask, pad_axis, take
 from .operator_kernels import box_to_cone, cone_to_box
@@ -129,7 +130,7 @@ class ConeFrictionProblem(FrictionProblem):
     """The friction QP of the cone yield set on one solid mask (see the module docstring); the
     same interface as ``FrictionProblem`` (the box), whose operators it composes."""
 
-    yield_set = "cone"
+    yield_set = YieldSet.CONE
 
     def __init__(self, mask: SolidMask):
         grid = mask.grid

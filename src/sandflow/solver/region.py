@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .config import YieldSet
 from .density_correction import DensityCorrection
 from .friction import FrictionProblem
 from .friction_cone import ConeFrictionProblem
@@ -39,13 +40,14 @@ class Region:
     density: DensityCorrection
 
     @classmethod
-    def build(cls, domain: SolidMask, lo, hi, yield_set: str = "box") -> "Region":
+    def build(cls, domain: SolidMask, lo, hi, yield_set: YieldSet = YieldSet.BOX) -> "Region":
         lo, hi = tuple(int(v) for v in lo), tuple(int(v) for v in hi)
         g = domain.grid
         grid = Grid(tuple(b - a for a, b in zip(lo, hi)), g.cell_size)
         solid = domain.solid[tuple(slice(a, b) for a, b in zip(lo, hi))]
         mask = SolidMask(grid, solid)
-        friction = ConeFrictionProblem(mask) if yield_set == "cone" else FrictionProblem(mask)
+        friction = (ConeFrictionProblem(mask) if YieldSet(yield_set) == YieldSet.CONE
+                    else FrictionProblem(mask))
         return cls(lo, hi, grid, mask, PressureProblem(mask), friction, DensityCorrection(mask))
 
     @property
@@ -102,7 +104,7 @@ class RegionCache:
     """Chooses the active region for a set of particle positions and caches the regions."""
 
     def __init__(self, domain: SolidMask, margin: int = 3, quantum: int = 4, size: int = 4,
-                 yield_set: str = "box"):
+                 yield_set: YieldSet = YieldSet.BOX):
         self.domain = domain
         self.yield_set = yield_set
         self.margin, self.quantum, self.size = max(int(margin), 2), quantum, size
