@@ -7,13 +7,13 @@ piles at the requested angle. Every run here uses the box (``repose.release`` an
 Calibration: released 2D piles (``repose.release``: validation/scenes/repose_2d.toml, a 0.4 m x
 0.15 m block, h = 0.01 m) for alpha in CAL_ALPHAS and flip_ratio in CAL_FLIPS, jitter seeds
 SEEDS; the pile angle is the mean flank slope once settled, or at 3 s where the pile still moves.
-The means are what ``sandflow.solver.config.PILE_ANGLE_TABLE`` must hold; the case compares the two.
+The means are what ``sandflow.solver.calibration.PILE_ANGLE_TABLE`` must hold; the case compares the two.
 
 Check: for requested angles CHECK_ANGLES and flip_ratio 0 (PIC) and the default, run the same
 release with alpha = Material.alpha_for_pile_angle(angle, flip_ratio) and compare the pile angle
 with the request (mean of the seeds, and each seed).
 
-3D: the same two steps for ``sandflow.solver.config.PILE_ANGLE_TABLE_3D`` with the coarse 3D release
+3D: the same two steps for ``sandflow.solver.calibration.PILE_ANGLE_TABLE_3D`` with the coarse 3D release
 (``repose.release_3d``: validation/scenes/repose_3d.toml, a 0.32 x 0.32 x 0.16 m block,
 h = 0.02 m, jitter seeds CAL3D_SEEDS) for alpha in CAL3D_ALPHAS and flip_ratio in CAL3D_FLIPS;
 the pile angle is the mean of the flank slopes along the grid axes and along the diagonals
@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sandflow.solver.config import PILE_ANGLE_TABLE, PILE_ANGLE_TABLE_3D, Material, SolverSettings
+from sandflow.solver.calibration import PILE_ANGLE_TABLE, PILE_ANGLE_TABLE_3D
+from sandflow.solver.config import Material, SolverSettings
 
 from . import repose
 
@@ -167,7 +168,7 @@ def _section(cal, checks, flips, alphas, seeds, table_dev):
          "`friction_angle` used to map through the method text's cone, alpha = sqrt(2/3) "
          "tan(angle); piles came out 5-10 deg flatter (30 deg gave 25.4 deg with PIC and 20 deg "
          "with the default FLIP). It now inverts the measured table below "
-         "(`sandflow.solver.config.PILE_ANGLE_TABLE`): linear in alpha between the nodes, linear in "
+         "(`sandflow.solver.calibration.PILE_ANGLE_TABLE`): linear in alpha between the nodes, linear in "
          "flip_ratio between the rows. Angles above the last node (alpha = 0.6) are rejected: "
          "from there on the angle barely rises with alpha (see the repose section).\n",
          "![friction_angle calibration](friction_angle_calibration.png)\n",
@@ -224,7 +225,7 @@ def _table_rows(ctx, table, cal, flips, alphas, name):
     if dev:
         worst = max(dev, key=lambda r: abs(r[2] - r[3]) if np.isfinite(r[3]) else np.inf)
         d = worst[3] - worst[2]
-        ctx.row(case=CASE, quantity=f"{name} (config.py) vs the table re-derived from these "
+        ctx.row(case=CASE, quantity=f"{name} (calibration.py) vs the table re-derived from these "
                                     "measurements, worst node",
                 reference=f"this measurement (flip {worst[0]}, alpha {worst[1]})",
                 ref_value=worst[3], value=worst[2], unit="deg",

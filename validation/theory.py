@@ -77,7 +77,7 @@ def coulomb_axis(alpha: float) -> float:
 
 def mapping_angle(alpha: float) -> float:
     """The angle the scene key friction_angle assumed for alpha until it became a measured
-    calibration (config.PILE_ANGLE_TABLE): alpha = sqrt(2/3) tan(angle)."""
+    calibration (calibration.PILE_ANGLE_TABLE): alpha = sqrt(2/3) tan(angle)."""
     return cone_flowing(alpha)
 
 

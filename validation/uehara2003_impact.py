@@ -32,7 +32,8 @@ import time
 
 import numpy as np
 
-from sandflow.solver.config import PILE_ANGLE_TABLE_3D, SolverSettings
+from sandflow.solver.calibration import PILE_ANGLE_TABLE_3D
+from sandflow.solver.config import SolverSettings
 
 from .common import Run, column_heights, scene
 from .framework import fmt, run_record
@@ -44,7 +45,7 @@ GAP = 0.002                 # sphere bottom above the surface at the start [m]
 PACKING = 0.6               # rho_g = rho_max / PACKING: grain density in Uehara's prefactor
 ALPHA = 0.494               # the scene's [material] alpha
 # mu = tan(repose angle) in Uehara's prefactor: the 3D pile angle of this alpha with the default
-# solver (config.PILE_ANGLE_TABLE_3D; the scene's alpha came from friction_angle = 23 through the
+# solver (calibration.PILE_ANGLE_TABLE_3D; the scene's alpha came from friction_angle = 23 through the
 # 2D calibration, which 3D piles do not reach)
 FRICTION_ANGLE = float(np.interp(ALPHA, *zip(*PILE_ANGLE_TABLE_3D[SolverSettings.flip_ratio])))
 UEHARA_PREFACTOR = 0.14

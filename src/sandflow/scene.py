@@ -17,8 +17,8 @@ import numpy as np
 
 from .solver.bodies import RigidBody
 from .solver.colliders import BoxCollider, MovingCollider
-from .solver.config import (FLIP_BLENDS, CalibrationRangeError, FlipBlend, Material,
-                            SolverSettings, YieldSet)
+from .solver.calibration import CalibrationRangeError
+from .solver.config import FLIP_BLENDS, FlipBlend, Material, SolverSettings, YieldSet
 
 SCHEMA_VERSION = 1
 MAX_CELLS = 50_000_000

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from sandflow.cli import main
-from sandflow.solver.config import (PILE_ANGLE_TABLE, PILE_ANGLE_TABLE_3D, CalibrationRangeError, Material,
-                             SolverSettings)
+from sandflow.solver.calibration import PILE_ANGLE_TABLE, PILE_ANGLE_TABLE_3D, CalibrationRangeError
+from sandflow.solver.config import Material, SolverSettings
 from sandflow.scene import SceneError, load_scene, parse_scene
 from sandflow.simulation import build
 
@@ -360,7 +360,7 @@ def test_frames_carry_collider_x_on_the_prescribed_path(tmp_path):
 
 
 # ---------------------------------------------------------------------------- friction_angle
-# Each dimension inverts its own measured table (config.PILE_ANGLE_TABLE in 2D,
+# Each dimension inverts its own measured table (calibration.PILE_ANGLE_TABLE in 2D,
 # PILE_ANGLE_TABLE_3D in 3D), and the scene loader passes the scene's dimension.
 
 @pytest.mark.parametrize("flip", sorted(PILE_ANGLE_TABLE_3D))
