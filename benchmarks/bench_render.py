@@ -16,7 +16,9 @@ import time
 import numpy as np
 
 from sandflow.solver.bodies import RigidBody
-from sandflow.view.render import Coloring, View3D, annotate, png_bytes
+from sandflow.view.color import Coloring
+from sandflow.view.render import annotate, png_bytes
+from sandflow.view.view3d import View3D
 
 
 def particles(n: int, rng) -> tuple[np.ndarray, np.ndarray]:

@@ -7,8 +7,11 @@ import pytest
 from PIL import Image
 
 from sandflow.cli import main
-from sandflow.view.render import (BACKGROUND, COLLIDER_RGB, Camera, Coloring, View2D, View3D,
-                             ambient_occlusion)
+from sandflow.view.camera import Camera
+from sandflow.view.color import BACKGROUND, COLLIDER_RGB, Coloring
+from sandflow.view.raster import ambient_occlusion
+from sandflow.view.view2d import View2D
+from sandflow.view.view3d import View3D
 from sandflow.scene import parse_scene
 from sandflow.simulation import run
 

@@ -9,8 +9,11 @@ from PIL import Image
 from sandflow.solver.bodies import RigidBody
 from sandflow.solver.colliders import BoxCollider
 from sandflow.io.frames import write_frame
-from sandflow.view.render import (BACKGROUND, BODY_RGB, COLLIDER_RGB, Camera, View2D, View3D,
-                             render_run)
+from sandflow.view.camera import Camera
+from sandflow.view.color import BACKGROUND, BODY_RGB, COLLIDER_RGB
+from sandflow.view.render import render_run
+from sandflow.view.view2d import View2D
+from sandflow.view.view3d import View3D
 from sandflow.io.run_record import frame_colliders
 
 SIZE = (0.4, 0.3, 0.2)
