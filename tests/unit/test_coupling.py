@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from sandflow.solver.bodies import RigidBody
-from sandflow.solver.coupling import Coupling
+from sandflow.solver.coupling import Coupling, NeutralCoupling, couple
 from sandflow.solver.grid import Grid, SolidMask
 
 
@@ -212,3 +212,36 @@ def test_compiled_coupled_pressure_solve_matches_mprgp(d):
         assert got.iterations == ref.iterations > 3
         assert got.matvecs == ref.matvecs and got.converged == ref.converged
         assert np.allclose(got.x, ref.x, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_the_neutral_coupling_is_the_coupling_with_W_1_and_K_0(d):
+    """Without bodies ``couple`` gives the NeutralCoupling, whose step methods (the ones
+    ``step`` calls unconditionally) give what a Coupling gives when W = 1 and K = 0 everywhere:
+    here the Coupling of a body far outside the grid. Equal bitwise, the gather to rounding (the
+    Coupling's normalises by its weights)."""
+    grid = Grid((12, 10) if d == 2 else (8, 7, 6), 0.1)
+    mask = SolidMask(grid)
+    gravity = np.zeros(d)
+    gravity[-1] = -9.81
+    neutral = couple(grid, mask, np.zeros(d), [], 0.01, 1600.0, gravity)
+    assert isinstance(neutral, NeutralCoupling) and neutral.phi_solid is None
+    far = RigidBody("sphere", 1.0, np.full(d, 5.0), np.zeros(d), radius=0.1)
+    plain = couple(grid, mask, np.zeros(d), [far], 0.01, 1600.0, gravity)
+    assert isinstance(plain, Coupling)
+    assert all((w == 1.0).all() for w in plain.W) and plain.K_norm == 0.0
+    rng = np.random.default_rng(1)
+    q, g = ([rng.standard_normal(grid.face_shape(a)) for a in range(d)] for _ in range(2))
+    for name, args in [("sand_flux", (q,)), ("known_flux", (q,)), ("stress_flux", (q,)),
+                       ("friction_flux", (q, g))]:
+        for a, b in zip(getattr(plain, name)(*args), getattr(neutral, name)(*args)):
+            assert np.array_equal(a, b), name
+    phi = 1.2 * rng.random(grid.shape)
+    assert np.array_equal(plain.occupied(phi), neutral.occupied(phi))
+    denom = np.maximum(np.abs(q[0]), 0.3)
+    assert np.array_equal(plain.sand_share(denom, q[0], 0), neutral.sand_share(denom, q[0], 0))
+    pos = rng.random((40, d)) * grid.size
+    for a, b in zip(plain.gather(pos, q, g), neutral.gather(pos, q, g)):
+        assert np.allclose(a, b, rtol=1e-12, atol=1e-12)
+    assert neutral.terms(None, None, 0.5) == (None, None)
+    assert neutral.velocity_change(q, g) == []
