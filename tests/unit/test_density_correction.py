@@ -32,8 +32,9 @@ def test_density_correction_counts_the_body_volume():
     over-fill is removed in both."""
     corr, phi, coupling = _overfull_row_against_a_disc()
     y0 = np.zeros(corr.problem.packing.size)
-    _, blind = corr.face_displacement(phi, y0, 1e-10, 5000)
-    res, seen = corr.face_displacement(phi, y0, 1e-10, 5000, coupling.phi_solid)
+    _, blind = corr.face_displacement(phi, y0, tol=1e-10, max_iter=5000)
+    res, seen = corr.face_displacement(phi, y0, tol=1e-10, max_iter=5000,
+                                       phi_solid=coupling.phi_solid)
     assert res.converged
 
     def inflow(disp):
@@ -73,11 +74,12 @@ def _packed_blob(solver=None, gravity=(0.0, -9.81), factor=1.15, jitter=0.25):
 
 
 def _correct(model, state):
+    from sandflow.solver.coupling import NeutralCoupling
     from sandflow.solver.step import StepStats, correct_density, particles_to_grid
     region = model.region(state)
     fields = particles_to_grid(model, state, region)
     stats = StepStats()
-    out = correct_density(model, region, state, fields, stats)
+    out = correct_density(model, region, state, fields, stats, NeutralCoupling(region.grid))
     return stats, out, region
 
 

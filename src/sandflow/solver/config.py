@@ -1,40 +1,62 @@
 """Static description of a simulation: material and solver settings (SI units).
 
-These are immutable; the evolving arrays live in ``state.State``.
+These are immutable; the evolving arrays live in ``state.State``. The measured calibration
+tables behind ``Material.alpha_for_pile_angle`` are in ``calibration``.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
+from . import calibration
 
 
-class CalibrationRangeError(ValueError):
-    """A request outside a measured calibration (``Material.alpha_for_pile_angle``); its message
-    names the scene key, and ``scene`` reports it as a ``SceneError``."""
+class YieldSet(StrEnum):
+    """How the yield condition is discretised (``Material.yield_set``, the scene's
+    ``[material] yield``); the values are the scene file's strings."""
+
+    CONE = "cone"
+    """eq. 5.4 itself, sqrt(J2) <= mu p, one ball per cell (``friction_cone``; isotropic)."""
+    BOX = "box"
+    """the thesis's eq. 5.15, |s_ij| <= alpha p per component (``friction``; anisotropic)."""
+
+
+class FlipBlend(StrEnum):
+    """How the PIC/FLIP blend's ``flip_ratio`` is counted (``SolverSettings.flip_blend``, the
+    scene's ``[solver] flip_blend``); the values are the scene file's strings."""
+
+    STEP = "step"
+    """the FLIP fraction flip_ratio kept per step."""
+    TIME = "time"
+    """the FLIP fraction flip_ratio kept per ``flip_time`` seconds."""
+
+
 
 @dataclass(frozen=True)
 class Material:
-    """Granular material.
-
-    density: rho_max, density of packed sand at rest [kg/m^3].
-    alpha: friction coefficient of the method text's Drucker-Prager form ||s||_F <= sqrt(3) alpha p
-        (eq. 5.4) [-]. alpha = 0 is a frictionless granular "liquid".
-    yield_set: how the yield condition is discretised. "cone": eq. 5.4 itself, sqrt(J2) <= mu p
-        with mu = sqrt(3/2) alpha, one ball per cell (``friction_cone``; isotropic). "box": the
-        thesis's eq. 5.15, |s_ij| <= alpha p per component (``friction``; anisotropic, weak in
-        extension; kept for comparison).
-    wall_friction: Coulomb coefficient of the domain walls and static colliders against the
-        sand, |tau| <= wall_friction sigma_n [-]; None: the sand's own (``mu``).
-    """
+    """Granular material (the scene's ``[material]``). Each field's docstring gives its meaning
+    and unit ([-]: dimensionless)."""
 
     density: float = 1600.0
+    """rho_max, the density of packed sand at rest [kg/m^3]."""
     alpha: float = 0.5
-    yield_set: str = "cone"
+    """Friction coefficient of the method text's Drucker-Prager form ||s||_F <= sqrt(3) alpha p
+    (eq. 5.4) [-]. alpha = 0 is a frictionless granular "liquid"."""
+    yield_set: YieldSet = YieldSet.CONE
+    """How the yield condition is discretised (a ``YieldSet``; scene key ``yield``; no unit).
+    "cone": eq. 5.4 itself, sqrt(J2) <= mu p with mu = sqrt(3/2) alpha, one ball per cell
+    (``friction_cone``; isotropic). "box": the thesis's eq. 5.15, |s_ij| <= alpha p per
+    component (``friction``; anisotropic, weak in extension; kept for comparison)."""
     wall_friction: float | None = None
+    """Coulomb coefficient of the domain walls and static colliders against the sand,
+    |tau| <= wall_friction sigma_n [-]; None: the sand's own (``mu``)."""
 
-    YIELD_SETS = ("cone", "box")
+    YIELD_SETS = tuple(YieldSet)
+
+    def __post_init__(self):
+        object.__setattr__(self, "yield_set", YieldSet(self.yield_set))
 
     @property
     def mu(self) -> float:
@@ -49,7 +71,7 @@ class Material:
         box's alpha, which is what the box always used)."""
         if self.wall_friction is not None:
             return float(self.wall_friction)
-        return self.mu if self.yield_set == "cone" else float(self.alpha)
+        return self.mu if self.yield_set == YieldSet.CONE else float(self.alpha)
 
     @staticmethod
     def alpha_for_friction_angle(angle_deg: float) -> float:
@@ -62,127 +84,16 @@ class Material:
     @staticmethod
     def alpha_for_pile_angle(angle_deg: float, flip_ratio: float | None = None,
                              dim: int = 2) -> float:
-        """alpha that gives a pile of slope ``angle_deg`` [deg] in a ``dim``-D domain: a measured
-        calibration, not a theory (docs/validation/README.md, "friction_angle calibration").
-        ``dim = 2`` inverts ``PILE_ANGLE_TABLE``, ``dim = 3`` ``PILE_ANGLE_TABLE_3D`` (measured
-        on 3D piles: near the 2D angle on average, but not round; see that table).
-
-        Measured on 2D released piles (validation/scenes/repose_2d.toml: a 0.4 m x 0.15 m block,
-        h = 0.01 m, 2 x 2 particles per cell, jitter seeds 0-2, default solver settings otherwise,
-        commit d518948: the converged density correction, density_passes = 4 with relaxation):
-        the mean flank slope once the pile has settled, or 3 s after the release
-        where it has not (flip_ratio >= 0.8 piles keep relaxing: about 1-3 deg steeper at 1 s,
-        several deg flatter by 6 s). ``PILE_ANGLE_TABLE`` holds the means per flip_ratio; the
-        inverse is linear in alpha between its nodes and linear in flip_ratio between the rows
-        (flip_ratio above 0.95 uses the 0.95 row, uncalibrated). The mean of three seeds lands
-        within +-2.5 deg of the request (validation: friction_angle case); the seeds of one
-        node span at most 1.2 deg (before sliver steps at frame boundaries were removed they
-        spanned up to 6 deg, and the piles came out up to 6 deg flatter).
-
-        Why it is not a formula: the method text's cone gives tan(angle) = sqrt(3/2) alpha and
-        the implemented box |s_ij| <= alpha p gives tan(angle) = alpha / (1 - alpha) for a static
-        slope, but flowing sand stops much flatter (piles come out near tan(angle) = alpha and
-        level off at 24-31 deg however large alpha is; see docs/method.md, limitations). Angles
-        above the table's last entry (2D: 30.2 deg with the default flip_ratio 0.95, 30.7 deg
-        with PIC; 3D: 28.7 and 29.7 deg) cannot be reached and raise a
-        ``CalibrationRangeError`` naming the key and the limit of that dimension (the scene
-        parser reports it as a ``SceneError``).
-        """
+        """alpha that gives a pile of slope ``angle_deg`` [deg] in a ``dim``-D domain at
+        ``flip_ratio`` (default: ``SolverSettings.flip_ratio``'s): the measured calibration
+        ``calibration.alpha_for_pile_angle`` (its tables, their sources and limits there).
+        Angles beyond the table raise a ``calibration.CalibrationRangeError``."""
         if flip_ratio is None:
             flip_ratio = SolverSettings.flip_ratio
-        if dim not in (2, 3):
-            raise ValueError(f"dim = {dim!r}: must be 2 or 3")
-        table = PILE_ANGLE_TABLE if dim == 2 else PILE_ANGLE_TABLE_3D
-        rows = sorted(table)
-        f = min(max(float(flip_ratio), rows[0]), rows[-1])
-        k = max(i for i, r in enumerate(rows) if r <= f)
-        w = 0.0 if k == len(rows) - 1 else (f - rows[k]) / (rows[k + 1] - rows[k])
-        lo, hi = table[rows[k]], table[rows[min(k + 1, len(rows) - 1)]]
-        # blend the two rows' angle(alpha) curves on the union of their alpha nodes
-        alphas = np.union1d([a for a, _ in lo], [a for a, _ in hi])
-        curve = ((1 - w) * np.interp(alphas, *zip(*lo)) + w * np.interp(alphas, *zip(*hi)))
-        # a row that ends at a smaller alpha is flat beyond it: invert up to the first maximum
-        top = int(np.argmax(curve))
-        alphas, curve = alphas[:top + 1], curve[:top + 1]
-        angle = float(angle_deg)
-        if not 0.0 <= angle <= curve[-1]:
-            raise CalibrationRangeError(
-                f"[material] friction_angle = {angle_deg:g}: sandflow piles reach at most "
-                f"{curve[-1]:.1f} deg in {dim}D with flip_ratio {flip_ratio:g} (measured "
-                f"calibration, docs/validation/README.md); give an angle in [0, {curve[-1]:.1f}] "
-                f"or set alpha")
-        return float(np.interp(angle, curve, alphas))
+        return calibration.alpha_for_pile_angle(angle_deg, flip_ratio, dim)
 
 
-PILE_ANGLE_TABLE = {
-    # flip_ratio: (alpha, mean pile angle [deg]) nodes, from validation/friction_angle.py at
-    # commit d518948 (the converged density correction: density_passes = 4, relaxation 2; box
-    # yield set; `python -m validation.run_all --only friction_angle`), 3 jitter seeds per alpha
-    # in (0.2, 0.3, 0.4, 0.45, 0.5, 0.6), built by friction_angle.table_from; FLIP 0.8 pools 0.5
-    # and 0.6 (0.55). Seed ranges [deg] below. The table measured at e06fa5c (single-pass
-    # density correction) was up to 2.3 deg flatter (FLIP 0.8 at alpha 0.6: 28.06 against 30.39
-    # here; FLIP 0.95 at alpha 0.4: 23.72 against 25.79).
-    0.0: ((0.0, 0.0), (0.2, 8.49), (0.3, 18.65), (0.4, 25.46), (0.45, 28.48), (0.5, 30.44),
-          (0.6, 30.69)),
-    # 8.4-8.5, 18.6-18.7, 25.4-25.5, 28.3-28.7, 30.4-30.5, 30.6-30.8
-    0.5: ((0.0, 0.0), (0.2, 7.62), (0.3, 17.66), (0.4, 25.08), (0.45, 28.14), (0.5, 29.61),
-          (0.6, 30.82)),
-    # 7.6-7.6, 17.6-17.7, 25.0-25.1, 28.1-28.3, 29.5-29.7, 30.7-30.9
-    0.8: ((0.0, 0.0), (0.2, 6.61), (0.3, 16.34), (0.4, 25.71), (0.45, 28.13), (0.55, 30.39)),
-    # 6.6-6.7, 16.2-16.5, 25.0-26.2, 27.9-28.5, 30.4-30.6, 30.1-30.5
-    0.95: ((0.0, 0.0), (0.2, 5.56), (0.3, 14.58), (0.4, 25.79), (0.45, 28.52), (0.5, 29.97),
-           (0.6, 30.17)),
-    # 5.5-5.6, 14.5-14.7, 25.7-25.8, 28.4-28.7, 29.8-30.1, 29.9-30.5
-}
-"""Measured 2D pile angle vs alpha per flip_ratio (see ``Material.alpha_for_pile_angle``). Above
-alpha = 0.6 the angle barely rises (commit 6a7d848, PIC: 29.0 / 30.7 / 30.6 deg at alpha = 0.7 /
-0.85 / 1.0 with seed ranges of up to 7 deg), so the table stops there."""
-
-
-PILE_ANGLE_TABLE_3D = {
-    # flip_ratio: (alpha, mean 3D pile angle [deg]) nodes, from validation/friction_angle.py (3D
-    # part) at commit d518948 (the converged density correction; see PILE_ANGLE_TABLE; same
-    # command): jitter seeds 0-2 per alpha in (0.2, 0.25, 0.3, 0.4, 0.5, 0.6); the angle of a
-    # run is the mean of its slopes along the grid axes and along the diagonals. alpha = 0.2 is
-    # measured on a 1.2 m floor (PIC and FLIP), FLIP 0.25 on a 1.2 m one too: on the 0.8 m floor
-    # their deposit reaches the walls (friction_angle.wall_confined). No node is pooled (at
-    # e06fa5c PIC pooled 0.5 and 0.6); that table differed from this one by at most 1.2 deg (FLIP
-    # 0.95 at alpha 0.4: 20.9 against 22.06 here). 0.25 was added after the check of
-    # friction_angle = 15 with PIC between 0.2 and 0.3 gave 17.9 deg (alpha 0.2805).
-    0.0: ((0.0, 0.0), (0.2, 10.83), (0.25, 15.71), (0.3, 19.78), (0.4, 26.95), (0.5, 29.05),
-          (0.6, 29.72)),
-    # seed ranges [deg]: 10.8-10.9, 15.7-15.8, 19.7-19.8, 26.9-27.1, 28.9-29.2, 29.6-29.8
-    0.95: ((0.0, 0.0), (0.2, 6.79), (0.25, 10.69), (0.3, 14.46), (0.4, 22.06), (0.5, 26.87),
-           (0.6, 28.65)),
-    # 6.7-6.8, 10.7-10.7, 14.4-14.5, 22.0-22.1, 26.7-27.0, 28.5-28.8
-}
-"""Measured 3D pile angle vs alpha per flip_ratio (see ``Material.alpha_for_pile_angle``, which
-uses it for ``dim = 3``). Released 3D piles: validation/scenes/repose_3d.toml, a 0.32 m x 0.32 m
-x 0.16 m block on a 0.8 m x 0.8 m floor, h = 0.02 m (8 cells high: read +-2 deg), 2 x 2 x 2
-particles per cell, settled or stopped at 3 s as in 2D (most 3D piles, PIC too, still move at
-3 s). Only the rows 0 (PIC) and the default 0.95 are measured; another flip_ratio is
-interpolated between them.
-
-The angle is the mean of the flank slopes along the grid axes and along the diagonals, not the
-axes alone: the box friction set is anisotropic, so a 3D pile is not round (axes steeper than
-diagonals by up to 5 deg at alpha = 0.5 with PIC, flatter by up to 4 deg at alpha = 0.2-0.3
-with FLIP 0.95), and a pile the user sets up at any orientation, or round, has flanks facing every
-way; the direction average is the slope such a pile has on average, with either extreme within a
-few degrees. At the same alpha these means lay within +-2.5 deg of the 2D table (the 2D
-calibration's scatter) at every node but one when measured at friction_tol = 1e-5: FLIP 0.95
-at alpha = 0.6, 20.4 against 24.8 deg (two of three seeds flattened to 17.8 and 18.6 deg; at
-1e-4 the seeds of that node range over 18.2-25.0 deg). With FLIP 0.95 at alpha >= 0.45 single 3D piles
-are erratic: the same seed at commit 4446417 (solver changes since then are rounding-level for
-sand alone) gave 22.6 instead of 17.8 deg at alpha = 0.6, and 20.3 instead of 16.5 deg at
-alpha = 0.449; elsewhere the two commits agree within 1 deg. So FLIP requests above about 19 deg
-in 3D are the least certain part of the table. Measured again at d518948 (the converged density
-correction, the table above): the seeds of every node span at most 0.3 deg, FLIP 0.95 at
-alpha >= 0.45 included, and the means lie within +-2.5 deg of the 2D table at 10 of 12 nodes;
-FLIP 0.95 at alpha = 0.4 and 0.5 stand 3.7 and 3.1 deg below it (the 2D FLIP row rose more
-with the new correction than the 3D one)."""
-
-
-FLIP_BLENDS = ("step", "time")
+FLIP_BLENDS = tuple(FlipBlend)
 """The values of ``SolverSettings.flip_blend``."""
 
 FLIP_TIME = 1.0 / 240.0
@@ -195,78 +106,79 @@ default blend stays "step": docs/method.md, "Grid to particles", has the measure
 
 @dataclass(frozen=True)
 class SolverSettings:
-    """Numerical settings.
-
-    flip_ratio: FLIP fraction of the PIC/FLIP blend, 0 = PIC, 1 = pure FLIP [-]. Its meaning
-        depends on ``flip_blend``: the FLIP fraction kept per step ("step"), or per
-        ``flip_time`` seconds ("time"); see ``flip_fraction``.
-    flip_blend: "step" (default): every step keeps the fraction flip_ratio of FLIP, so the PIC
-        damping per second grows as dt shrinks (with h at a fixed cfl); "time": the FLIP fraction
-        per step is flip_ratio ** (dt / flip_time), so the damping is a rate, (1 - r)/dt ->
-        -ln(flip_ratio) / flip_time per second as dt -> 0, the same for every dt and h.
-    flip_time: the reference time t_ref of the "time" blend: a step of dt = flip_time keeps
-        flip_ratio of FLIP, as the "step" blend does at every dt [s].
-    flip_loose_phi: PIC where the sand is loose: a particle whose interpolated cell volume
-        fraction phi is below flip_loose_phi - 0.2 takes the PIC velocity, above flip_loose_phi
-        the blend's FLIP fraction, linear between; 0 turns it off [-].
-    cfl: largest distance a particle may travel in one step [cells].
-    max_dt: upper bound on the time step [s].
-    pressure_tol: natural KKT residual of the pressure QP, infinity norm, in volume fraction [-].
-    friction_tol: natural KKT residual of the friction QP, infinity norm, in scaled flux
-        (volume fraction x cells per step) [-]. 1e-4: the face flux converges far more slowly
-        than this residual (on a final-pass QP of the 1 m cube collapse the flux is 7.1e-4 from
-        the solution at 1e-4 and still 3.3e-4 at 1e-5, for 5x the iterations), both below the
-        staggered iteration's own change after its last pass (about 5e-3); the validation
-        cases friction_angle, repose and lube2005_collapse gave the same results within their
-        seed scatter at 1e-4 and 1e-5 (docs/method.md, QP solvers).
-    max_qp_iterations: cap on iterations of each QP solve.
-    staggered_iterations: cap on friction/pressure staggered projections per step.
-    staggered_tol: stop the staggered loop when the face flux changes less than this
-        (infinity norm, volume fraction x cells per step) [-].
-    staggered_inner_reduction: in the staggered passes before the last, each QP stops once its
-        KKT residual is below this fraction of its residual at the warm start (or below its
-        tolerance); the last pass is solved to pressure_tol and friction_tol. 0 solves every
-        pass to the full tolerances [-].
-    density_correction: apply the method text's eq. 5.14 where phi > 1 + density_tol.
-    density_tol: over-fill that triggers density correction [-].
-    density_tol_solve: KKT tolerance of the density-correction QP [-].
-    max_correction: largest density-correction displacement of a particle per pass [cells].
-    density_passes: cap on density-correction passes per step (each re-splats; they stop once
-        the largest over-fill is at most density_tol). 1 with a large pressure_overfill is
-        the single pass of sandflow before issue 13.
-    density_relaxation: the passes after the first move the particles by this multiple of
-        the QP's displacement, in (0, 2]: what the first pass leaves is over-fill at the scale of
-        a cell, of which the particle transfer (face -> particle interpolation, then the splat)
-        realises only about half; 2 removes 0.5-0.75 of it per pass, 1 0.25-0.5
-        (docs/method.md, Density correction).
-    pressure_overfill: largest over-fill the pressure QP sees: b1 = 1 - min(phi, 1 +
-        pressure_overfill), so over-fill the correction left is not expanded away within the
-        step as a velocity [-]. Default: density_tol's default.
-    active_region: work only on the box of cells around the particles (see ``region``).
-    region_margin: cells added around the particles' bounding box for the active region.
-    """
+    """Numerical settings (the scene's ``[solver]``: its keys are these fields' names). Each
+    field's docstring gives its meaning and unit ([-]: dimensionless)."""
 
     flip_ratio: float = 0.95
-    flip_blend: str = "step"
+    """FLIP fraction of the PIC/FLIP blend, 0 = PIC, 1 = pure FLIP [-]. Its meaning depends on
+    ``flip_blend``: the FLIP fraction kept per step ("step"), or per ``flip_time`` seconds
+    ("time"); see ``flip_fraction``."""
+    flip_blend: FlipBlend = FlipBlend.STEP
+    """How flip_ratio is counted (a ``FlipBlend``; no unit). "step" (default): every step keeps
+    the fraction flip_ratio of FLIP, so the PIC damping per second grows as dt shrinks (with h
+    at a fixed cfl); "time": the FLIP fraction per step is flip_ratio ** (dt / flip_time), so
+    the damping is a rate, (1 - r)/dt -> -ln(flip_ratio) / flip_time per second as dt -> 0, the
+    same for every dt and h."""
     flip_time: float = FLIP_TIME
+    """The reference time t_ref of the "time" blend: a step of dt = flip_time keeps flip_ratio
+    of FLIP, as the "step" blend does at every dt [s]."""
     flip_loose_phi: float = 0.0
+    """PIC where the sand is loose: a particle whose interpolated cell volume fraction phi is
+    below flip_loose_phi - 0.2 takes the PIC velocity, above flip_loose_phi the blend's FLIP
+    fraction, linear between; 0 turns it off [-]."""
     cfl: float = 0.5
+    """Largest distance a particle may travel in one step (L1 norm of its velocity) [cells]."""
     max_dt: float = 1.0 / 60.0
+    """Upper bound on the time step [s]."""
     pressure_tol: float = 1e-5
+    """Natural KKT residual of the pressure QP, infinity norm, in volume fraction [-]."""
     friction_tol: float = 1e-4
+    """Natural KKT residual of the friction QP, infinity norm, in scaled flux (volume fraction
+    x cells per step) [-]. 1e-4: the face flux converges far more slowly than this residual (on
+    a final-pass QP of the 1 m cube collapse the flux is 7.1e-4 from the solution at 1e-4 and
+    still 3.3e-4 at 1e-5, for 5x the iterations), both below the staggered iteration's own
+    change after its last pass (about 5e-3); the validation cases friction_angle, repose and
+    lube2005_collapse gave the same results within their seed scatter at 1e-4 and 1e-5
+    (docs/method.md, QP solvers)."""
     max_qp_iterations: int = 3000
+    """Cap on the iterations of each QP solve [iterations]."""
     staggered_iterations: int = 3
+    """Cap on the friction/pressure staggered projections per step [passes]."""
     staggered_tol: float = 1e-5
+    """Stop the staggered loop when the face flux changes less than this (infinity norm, volume
+    fraction x cells per step) [-]."""
     staggered_inner_reduction: float = 0.01
+    """In the staggered passes before the last, each QP stops once its KKT residual is below
+    this fraction of its residual at the warm start (or below its tolerance); the last pass is
+    solved to pressure_tol and friction_tol. 0 solves every pass to the full tolerances [-]."""
     density_correction: bool = True
+    """Apply the method text's eq. 5.14 where phi > 1 + density_tol (a switch; no unit)."""
     density_tol: float = 1e-3
+    """Over-fill that triggers the density correction, and that its passes aim for [-]."""
     density_tol_solve: float = 1e-4
+    """KKT tolerance of the density-correction QP [-]."""
     max_correction: float = 0.25
+    """Largest density-correction displacement of a particle per pass [cells]."""
     density_passes: int = 4
+    """Cap on density-correction passes per step (each re-splats; they stop once the largest
+    over-fill is at most density_tol) [passes]. 1 with a large pressure_overfill is the single
+    pass of sandflow before issue 13."""
     density_relaxation: float = 2.0
+    """The passes after the first move the particles by this multiple of the QP's displacement,
+    in (0, 2] [-]: what the first pass leaves is over-fill at the scale of a cell, of which the
+    particle transfer (face -> particle interpolation, then the splat) realises only about
+    half; 2 removes 0.5-0.75 of it per pass, 1 0.25-0.5 (docs/method.md, Density correction)."""
     pressure_overfill: float = 1e-3
+    """Largest over-fill the pressure QP sees: b1 = 1 - min(phi, 1 + pressure_overfill), so
+    over-fill the correction left is not expanded away within the step as a velocity [-].
+    Default: density_tol's default."""
     active_region: bool = True
+    """Work only on the box of cells around the particles (``region``; a switch; no unit)."""
     region_margin: int = 3
+    """Cells added around the particles' bounding box for the active region [cells]."""
+
+    def __post_init__(self):
+        object.__setattr__(self, "flip_blend", FlipBlend(self.flip_blend))
 
     def flip_fraction(self, dt: float) -> float:
         """FLIP fraction r of the step's blend v = r v_flip + (1 - r) v_pic.
@@ -275,6 +187,6 @@ class SolverSettings:
         n steps of dt / n keep the same FLIP share of the velocity history as one step of dt:
         r(dt/2)^2 = r(dt). Pure PIC (0) and pure FLIP (1) are the same in both modes."""
         r = float(self.flip_ratio)
-        if self.flip_blend == "step" or r <= 0.0 or r >= 1.0:
+        if self.flip_blend == FlipBlend.STEP or r <= 0.0 or r >= 1.0:
             return r
         return r ** (float(dt) / self.flip_time)

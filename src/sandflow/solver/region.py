@@ -10,7 +10,10 @@ transfer stencils reach one cell), so the walls of the box carry no stress and t
 that of the whole domain (tested: positions agree to the QP tolerance). Box corners are rounded to multiples of ``quantum`` cells so that
 consecutive steps usually reuse the same region (its operators are cached).
 
-Warm starts are kept as whole-domain arrays in the State and cropped in / pasted out here.
+Warm starts are kept as whole-domain arrays in the State and cropped in / pasted out here:
+``crop_packed`` and ``paste_packed`` for the pressure and stress QPs' packed unknowns (each
+problem's ``layouts`` say where its parts lie), ``crop_cells`` and ``paste_cells`` for cell
+arrays (the density correction's potential).
 """
 from __future__ import annotations
 
@@ -18,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .config import YieldSet
 from .density_correction import DensityCorrection
 from .friction import FrictionProblem
 from .friction_cone import ConeFrictionProblem
@@ -36,13 +40,14 @@ class Region:
     density: DensityCorrection
 
     @classmethod
-    def build(cls, domain: SolidMask, lo, hi, yield_set: str = "box") -> "Region":
+    def build(cls, domain: SolidMask, lo, hi, yield_set: YieldSet = YieldSet.BOX) -> "Region":
         lo, hi = tuple(int(v) for v in lo), tuple(int(v) for v in hi)
         g = domain.grid
         grid = Grid(tuple(b - a for a, b in zip(lo, hi)), g.cell_size)
         solid = domain.solid[tuple(slice(a, b) for a, b in zip(lo, hi))]
         mask = SolidMask(grid, solid)
-        friction = ConeFrictionProblem(mask) if yield_set == "cone" else FrictionProblem(mask)
+        friction = (ConeFrictionProblem(mask) if YieldSet(yield_set) == YieldSet.CONE
+                    else FrictionProblem(mask))
         return cls(lo, hi, grid, mask, PressureProblem(mask), friction, DensityCorrection(mask))
 
     @property
@@ -74,20 +79,32 @@ class Region:
             out.append(full)
         return out
 
+    def crop_packed(self, vec: np.ndarray, whole, local) -> np.ndarray:
+        """The packed unknowns ``vec`` of the whole-domain problem ``whole`` cut down to the
+        region's problem ``local`` of the same kind (``self.pressure`` or ``self.friction``)."""
+        parts = whole.packing.unpack(vec)
+        return local.packing.pack(self.crop(parts, local.layouts))
 
-def pressure_layouts(dim, walls=True):
-    return [()] + ([(a,) for a in range(dim)] if walls else [])
+    def paste_packed(self, vec: np.ndarray, local, whole) -> np.ndarray:
+        """The packed unknowns ``vec`` of the region's problem ``local`` as those of the
+        whole-domain problem ``whole``, zero outside the region."""
+        parts = local.packing.unpack(vec)
+        return whole.packing.pack(self.paste(parts, local.layouts, whole.packing.shapes))
 
+    def crop_cells(self, full: np.ndarray) -> np.ndarray:
+        """A whole-domain cell array cut down to the region."""
+        return self.crop([full], [()])[0]
 
-def stress_layouts(grid: Grid):
-    return [()] + list(grid.edge_pairs)
+    def paste_cells(self, arr: np.ndarray, full_shape) -> np.ndarray:
+        """A cell array of the region as a whole-domain one of ``full_shape``, zero outside."""
+        return self.paste([arr], [()], [full_shape])[0]
 
 
 class RegionCache:
     """Chooses the active region for a set of particle positions and caches the regions."""
 
     def __init__(self, domain: SolidMask, margin: int = 3, quantum: int = 4, size: int = 4,
-                 yield_set: str = "box"):
+                 yield_set: YieldSet = YieldSet.BOX):
         self.domain = domain
         self.yield_set = yield_set
         self.margin, self.quantum, self.size = max(int(margin), 2), quantum, size
