@@ -261,3 +261,25 @@ def test_a_full_disk_stops_with_exit_3_and_the_run_resumes(reference, tmp_path, 
     monkeypatch.setattr(simulation, "write_frame", real)
     assert main(["run", str(scene), "--out", str(out), "--quiet", "--resume"]) == 0
     assert_same_frames(ref, out)
+
+
+def test_a_run_folder_written_before_the_solver_subpackage_resumes_bitwise(tmp_path):
+    """tests/io/data/pre_move/run: written by sandflow at 621abda (checkpoint format 1, the body
+    recorded as sandflow.bodies:RigidBody) and interrupted; today's sandflow resumes it, and
+    every frame (those written then and those written now) equals a fresh run's, bit for bit."""
+    import shutil
+    from pathlib import Path
+    data = Path(__file__).parent / "data" / "pre_move"
+    old = tmp_path / "old"
+    shutil.copytree(data / "run", old)
+    assert load_checkpoint(old).frame == 5
+    fresh = tmp_path / "fresh"
+    assert main(["run", str(data / "scene.toml"), "--out", str(fresh), "--quiet"]) == 0
+    assert main(["run", str(data / "scene.toml"), "--out", str(old), "--quiet", "--resume"]) == 0
+    names = sorted(p.name for p in (fresh / "frames").glob("*.npz"))
+    assert names == sorted(p.name for p in (old / "frames").glob("*.npz")) and len(names) == 11
+    for name in names:
+        with np.load(fresh / "frames" / name) as a, np.load(old / "frames" / name) as b:
+            assert sorted(a.files) == sorted(b.files) and "body_x" in a.files
+            for key in a.files:
+                assert np.array_equal(a[key], b[key]), (name, key)

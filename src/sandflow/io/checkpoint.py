@@ -28,7 +28,12 @@ from ..solver.bodies import RigidBody
 from ..solver.state import State
 
 CHECKPOINT_FORMAT = 2
-"""Format 2 (since issue 16): the record carries a SHA-256 over every array (``_checksum``)."""
+"""Format 2 (since issue 16): the record carries a SHA-256 over the record and every array
+(``_checksum``)."""
+LEGACY_FORMATS = (1,)
+"""Older formats still read, so that a run folder written before them resumes: format 1 (up to
+621abda) is format 2 without the checksum, its classes named by their module paths before the
+``solver/`` subpackage (``CHECKPOINT_TYPES`` keeps those names)."""
 
 CHECKPOINT_TYPES: dict[str, type] = {
     "sandflow.solver.bodies:RigidBody": RigidBody,
@@ -160,12 +165,12 @@ def load_checkpoint(out_dir: Path) -> Checkpoint:
         meta = json.loads(arrays.pop("meta").tobytes().decode())
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise CheckpointError(f"{path}: not a readable sandflow checkpoint ({exc})") from None
-    if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
-        found = meta.get("format") if isinstance(meta, dict) else None
+    found = meta.get("format") if isinstance(meta, dict) else None
+    if type(found) is not int or found not in (CHECKPOINT_FORMAT, *LEGACY_FORMATS):
         raise CheckpointError(f"{path}: checkpoint format {found!r}; this sandflow "
-                              f"reads format {CHECKPOINT_FORMAT} (start the run again without "
-                              "--resume)")
-    if meta.get("checksum") != _checksum(arrays, meta):
+                              f"reads formats {', '.join(map(str, (*LEGACY_FORMATS, CHECKPOINT_FORMAT)))}"
+                              " (start the run again without --resume)")
+    if found == CHECKPOINT_FORMAT and meta.get("checksum") != _checksum(arrays, meta):
         raise CheckpointError(f"{path}: the checkpoint's arrays do not match its checksum "
                               "(damaged or edited); start the run again without --resume")
     if not isinstance(meta.get("fields"), dict) or not isinstance(meta.get("frame"), int):
