@@ -126,13 +126,37 @@ def advance(model: Model, state: State, t_end: float, on_step=None) -> list[Step
         stats = step(model, state, dt)
         if abs(t_end - state.t) < 1e-12 * max(1.0, t_end):
             state.t = t_end
-        if not (np.isfinite(state.x).all() and np.isfinite(state.v).all()):
-            raise SimulationError(f"non-finite particle state at t = {state.t:.6g} s "
-                                  f"(step {state.steps})")
+        problem = state_problem(model, state)
+        if problem:
+            raise SimulationError(f"{problem} at t = {state.t:.6g} s (step {state.steps})")
         all_stats.append(stats)
         if on_step:
             on_step(stats)
     return all_stats
+
+
+def state_problem(model: Model, state: State) -> str | None:
+    """What makes a state invalid, in words, or None: non-finite particle positions or
+    velocities, a particle outside the domain by more than a cell (the advection keeps them
+    inside; one outside is a failed step), a rigid body with a non-finite pose or velocity."""
+    for name, arr in (("position", state.x), ("velocity", state.v)):
+        bad = ~np.isfinite(arr).all(axis=1)
+        if bad.any():
+            i = int(np.argmax(bad))
+            return (f"non-finite particle {name} ({int(bad.sum())} particles, particle {i}: "
+                    f"{arr[i].tolist()})")
+    h, size = model.grid.cell_size, np.asarray(model.grid.size)
+    out = ((state.x < -h) | (state.x > size + h)).any(axis=1)
+    if out.any():
+        i = int(np.argmax(out))
+        return (f"{int(out.sum())} particles left the domain (particle {i} at "
+                f"{np.round(state.x[i], 6).tolist()} m)")
+    for k, body in enumerate(state.bodies):
+        pose = np.concatenate([np.ravel(body.x), np.ravel(body.v), np.atleast_1d(body.omega),
+                               np.ravel(body.orientation)])
+        if not np.isfinite(pose).all():
+            return f"non-finite state of body {k + 1} (x {np.ravel(body.x).tolist()})"
+    return None
 
 
 def frame_times(scene: Scene) -> list[float]:

@@ -4,6 +4,7 @@ import json
 import subprocess
 
 import numpy as np
+import pytest
 
 import sandflow.simulation as simulation
 from sandflow.cli import main
@@ -111,3 +112,36 @@ def test_fresh_run_replaces_an_earlier_one(tmp_path):
     assert main(["run", str(scene), "--out", str(out), "--quiet"]) == 0
     assert sorted(p.name for p in (out / "frames").glob("*")) == ["00000.npz", "00001.npz"]
     assert not (out / "ply").exists() or not list((out / "ply").glob("*"))
+
+
+@pytest.mark.parametrize("what, spoil, words", [
+    ("a grain outside the domain", lambda st: st.x.__setitem__((5, 0), -1.0), "left the domain"),
+    ("an infinite position", lambda st: st.x.__setitem__((2, 1), np.inf), "non-finite particle position"),
+    ("a body's NaN velocity", lambda st: st.bodies[0].v.__setitem__(0, np.nan), "non-finite state of body 1"),
+])
+def test_an_invalid_state_exits_3_naming_step_time_and_quantity(tmp_path, monkeypatch, capsys,
+                                                                what, spoil, words):
+    real_step, calls = simulation.step, [0]
+
+    def step(model, state, dt):
+        stats = real_step(model, state, dt)
+        calls[0] += 1
+        if calls[0] == 8:
+            spoil(state)
+        return stats
+
+    monkeypatch.setattr(simulation, "step", step)
+    scene = tmp_path / "body.toml"
+    scene.write_text(tiny_scene(tmp_path / "t.toml", end=0.5).read_text()
+                     + '\n[[body]]\nshape = "sphere"\ncenter = [0.2, 0.15]\nradius = 0.02\n'
+                       'density = 1000.0\n')
+    out = tmp_path / "run"
+    assert main(["run", str(scene), "--out", str(out), "--quiet"]) == 3
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and words in err and "(step 8)" in err, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and words in summary["error"]
+    from sandflow.io.checkpoint import load_checkpoint
+    ck = load_checkpoint(out)                    # the last good frame's, and it is finite
+    assert ck.frame == summary["last_frame"] and np.isfinite(ck.state.x).all()
+    assert (ck.state.x >= 0).all() and ck.state.steps < 8
