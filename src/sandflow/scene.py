@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .solver.bodies import RigidBody
+from .solver.bodies import RigidBody, Shape
 from .solver.colliders import BoxCollider, MovingCollider
 from .solver.calibration import CalibrationRangeError
 from .solver.config import FLIP_BLENDS, FlipBlend, Material, SolverSettings, YieldSet
@@ -278,7 +278,7 @@ def _parse_sand(i, item, size):
             raise SceneError(f"{table} min = {list(lo)}, max = {list(hi)}: need min < max on every axis")
         _inside(table, "min", lo, size)
         _inside(table, "max", hi, size)
-        out = {"shape": "box", "min": lo, "max": hi}
+        out = {"shape": Shape.BOX, "min": lo, "max": hi}
     elif shape == "sphere":
         _check_keys(table, item, common | {"center", "radius"})
         for k in ("center", "radius"):
@@ -288,7 +288,7 @@ def _parse_sand(i, item, size):
         r = float(_number(table, "radius", item["radius"], low=0, low_open=True))
         _inside(table, "center", tuple(np.subtract(c, r)), size)
         _inside(table, "center", tuple(np.add(c, r)), size)
-        out = {"shape": "sphere", "center": c, "radius": r}
+        out = {"shape": Shape.SPHERE, "center": c, "radius": r}
     else:
         raise SceneError(f"{table} shape = {shape!r}: must be \"box\" or \"sphere\"")
     out["velocity"] = _vector(table, "velocity", item.get("velocity", [0.0] * dim), dim)

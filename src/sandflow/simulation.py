@@ -23,6 +23,7 @@ import numpy as np
 
 from . import __version__
 from .io.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from .solver.bodies import Shape
 from .solver.colliders import BoxCollider, MovingCollider
 from .io.export import write_exports, write_pvd
 from .solver.grid import Grid
@@ -48,7 +49,7 @@ def build(scene: Scene) -> tuple[Model, State]:
     rng = np.random.default_rng(scene.seed)
     xs, vs = [], []
     for block in scene.sand:
-        if block["shape"] == "box":
+        if block["shape"] == Shape.BOX:
             pts = seed_box(block["min"], block["max"], h, scene.per_cell, scene.jitter, rng)
         else:
             pts = seed_sphere(block["center"], block["radius"], h, scene.per_cell, scene.jitter, rng)
@@ -388,7 +389,7 @@ def _sand_volume(block: dict, size) -> float:
     """Volume [m^3] (area in 2D) of one [[sand]] block inside the domain (a sphere's whole
     volume: an overestimate where it is cut by the walls)."""
     d = len(size)
-    if block["shape"] == "box":
+    if block["shape"] == Shape.BOX:
         lo = [max(0.0, min(float(v), s)) for v, s in zip(block["min"], size)]
         hi = [max(0.0, min(float(v), s)) for v, s in zip(block["max"], size)]
         return math.prod(max(0.0, b - a) for a, b in zip(lo, hi))

@@ -12,6 +12,7 @@ from ..solver.grid import Grid
 from .frames import RunError, read_summary
 from .folder import summary_path
 from ..scene import SceneError, apply_overrides, parse_scene
+from ..solver.bodies import Shape
 
 
 class RenderError(RunError):
@@ -42,7 +43,7 @@ def run_scene(run_dir: str | Path, overrides=()):
     grid = Grid(tuple(round(c / scene.cell_size) for c in scene.size), scene.cell_size)
     boxes = []
     for col in scene.colliders:
-        if getattr(col, "shape", "box") == "sphere":
+        if getattr(col, "shape", Shape.BOX) == Shape.SPHERE:
             continue            # drawn as a body (``frame_bodies``)
         s = col.snapped(grid)
         boxes.append((np.asarray(s.lo), np.asarray(s.hi)))
@@ -55,7 +56,7 @@ def _sphere_colliders(scene, frame: dict) -> list:
     cx = frame.get("collider_x")
     out = []
     for k, col in enumerate(scene.colliders):
-        if getattr(col, "shape", "box") == "sphere":
+        if getattr(col, "shape", Shape.BOX) == Shape.SPHERE:
             body = col.body(0.0, 0.0)
             if cx is not None and len(cx) == len(scene.colliders):
                 body.x = np.asarray(cx[k], float)
@@ -94,7 +95,7 @@ def frame_colliders(scene, boxes, frame: dict):
                           f"{n} [[collider]] entries in {scene.dim}D, so it must be "
                           f"({n}, {scene.dim})")
     cols = [(col, c) for col, c in zip(scene.colliders, cx)
-            if getattr(col, "shape", "box") != "sphere"]        # spheres: ``frame_bodies``
+            if getattr(col, "shape", Shape.BOX) != Shape.SPHERE]        # spheres: ``frame_bodies``
     out = []
     for (col, c), (lo, hi) in zip(cols, boxes):
         shift = c - 0.5 * (np.asarray(col.lo, float) + np.asarray(col.hi, float))

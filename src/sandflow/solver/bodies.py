@@ -11,6 +11,7 @@ In 2D masses and inertias are per unit depth, like the particles'.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
@@ -40,6 +41,16 @@ def cross(omega, r):
     return np.cross(omega, r)
 
 
+class Shape(StrEnum):
+    """The shapes of rigid bodies, colliders and sand blocks (the scene's ``shape`` key); the
+    values are the scene file's strings."""
+
+    SPHERE = "sphere"
+    """a ball of ``radius`` [m] (a disc in 2D)"""
+    BOX = "box"
+    """a box of half extents ``half`` [m] (the scene gives ``size`` or ``min``/``max``)"""
+
+
 @dataclass
 class RigidBody:
     """shape: "sphere" (disc in 2D) or "box". radius [m] for spheres; half: half extents [m]
@@ -57,6 +68,7 @@ class RigidBody:
     inertia_body: np.ndarray = field(init=False)
 
     def __post_init__(self):
+        self.shape = Shape(self.shape)
         self.x = np.asarray(self.x, float).copy()
         self.v = np.asarray(self.v, float).copy()
         d = self.dim
@@ -68,7 +80,7 @@ class RigidBody:
             self.orientation = float(self.orientation)
             self.omega = float(self.omega)
         m = self.mass
-        if self.shape == "sphere":
+        if self.shape == Shape.SPHERE:
             r2 = self.radius**2
             self.inertia_body = np.array(0.5 * m * r2) if d == 2 else np.full(3, 0.4 * m * r2)
         else:
@@ -98,7 +110,7 @@ class RigidBody:
 
     def extent(self) -> float:
         """Radius of a sphere bounding the body [m]."""
-        return self.radius if self.shape == "sphere" else float(np.linalg.norm(self.half))
+        return self.radius if self.shape == Shape.SPHERE else float(np.linalg.norm(self.half))
 
     @property
     def velocity(self) -> np.ndarray:
@@ -128,7 +140,7 @@ class RigidBody:
     def signed_distance(self, p: np.ndarray) -> np.ndarray:
         """Signed distance of points (N, d) [m], negative inside."""
         r = p - self.x
-        if self.shape == "sphere":
+        if self.shape == Shape.SPHERE:
             return np.linalg.norm(r, axis=-1) - self.radius
         q = np.abs(r @ self.rotation()) - self.half
         return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(axis=-1), 0)
@@ -136,7 +148,7 @@ class RigidBody:
     def normal(self, p: np.ndarray) -> np.ndarray:
         """Outward unit normal (gradient of the signed distance) at points (N, d)."""
         r = p - self.x
-        if self.shape == "sphere":
+        if self.shape == Shape.SPHERE:
             n = r
         else:
             R = self.rotation()
@@ -270,7 +282,7 @@ def wall_contacts(body: RigidBody, size: np.ndarray, boxes=(), slop: float = 0.0
     of a collider inside a box body are not detected)."""
     d = body.dim
     out = []
-    if body.shape == "sphere":
+    if body.shape == Shape.SPHERE:
         r = body.radius
         for a in range(d):
             e = np.zeros(d)

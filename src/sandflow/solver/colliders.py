@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bodies import RigidBody
+from .bodies import RigidBody, Shape
 from .grid import Grid
 
 
@@ -66,12 +66,15 @@ class MovingCollider:
       between them and holds the first position before t_0 and the last one after t_K.
     """
 
-    shape: str
+    shape: Shape
     start: tuple[float, ...]
     half: tuple[float, ...] | None = None
     radius: float = 0.0
     velocity: tuple[float, ...] | None = None
     keyframes: tuple[tuple[float, ...], ...] | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "shape", Shape(self.shape))
 
     @property
     def dim(self) -> int:
@@ -107,18 +110,18 @@ class MovingCollider:
 
     def extent(self) -> float:
         """Radius of a sphere bounding the collider [m]."""
-        return self.radius if self.shape == "sphere" else float(np.linalg.norm(self.half))
+        return self.radius if self.shape == Shape.SPHERE else float(np.linalg.norm(self.half))
 
     @property
     def lo(self) -> tuple[float, ...]:
         """Low corner of its bounding box at t = 0 [m]."""
-        half = self.radius if self.shape == "sphere" else np.asarray(self.half)
+        half = self.radius if self.shape == Shape.SPHERE else np.asarray(self.half)
         return tuple(self.centre(0.0) - half)
 
     @property
     def hi(self) -> tuple[float, ...]:
         """High corner of its bounding box at t = 0 [m]."""
-        half = self.radius if self.shape == "sphere" else np.asarray(self.half)
+        half = self.radius if self.shape == Shape.SPHERE else np.asarray(self.half)
         return tuple(self.centre(0.0) + half)
 
     def snapped(self, grid: Grid) -> BoxCollider:
@@ -137,7 +140,7 @@ class MovingCollider:
     def record(self) -> dict:
         """The collider's scene keys, for the run's effective scene record."""
         rec = {"shape": self.shape, "start": self.start}
-        if self.shape == "box":
+        if self.shape == Shape.BOX:
             rec["size"] = tuple(2 * h for h in self.half)
         else:
             rec["radius"] = self.radius

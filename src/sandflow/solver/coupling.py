@@ -53,6 +53,7 @@ import numba as nb
 import numpy as np
 
 from .density_correction import occupied
+from .bodies import Shape
 from .grid import Grid, SolidMask
 from .operator_kernels import coupled_apply
 from .transfer import gather_face_vectors
@@ -416,7 +417,7 @@ class Coupling:
                 for k, (l, u) in enumerate(zip(lo, hi))]
         rows_s = _velocity_rows(_lattice(axes) - body.x, a)
         rows_p = rows_s.copy()
-        if body.shape == "sphere":
+        if body.shape == Shape.SPHERE:
             rows_p[:, d:] = 0.0
         u = rows_p @ np.asarray(V, float)
         sl = tuple(slice(l, u_) for l, u_ in zip(lo, hi))

@@ -8,6 +8,7 @@ import numpy as np
 from ..io.frames import RunError, read_frame
 from ..io.folder import FRAME_SUFFIX, FRAMES_DIR, PREVIEW_NAME
 from ..io.run_record import frame_bodies, frame_colliders, run_scene
+from ..solver.bodies import Shape
 
 
 def _box_outline(centre, rotation, half) -> np.ndarray:
@@ -43,7 +44,7 @@ def outlines(bodies) -> list[np.ndarray]:
     out = []
     for body in bodies:
         c = np.asarray(body.x, float)
-        if body.shape == "sphere":
+        if body.shape == Shape.SPHERE:
             a = np.linspace(0.0, 2.0 * np.pi, 48, endpoint=False)
             out.append(np.stack([c[0] + body.radius * np.cos(a),
                                  c[-1] + body.radius * np.sin(a)], axis=1))

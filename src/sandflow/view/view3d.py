@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..solver.bodies import Shape
 from .camera import Camera, default_camera
 from .color import BACKGROUND, BODY_RGB, COLLIDER_RGB, EDGE_RGB, FLOOR_RGB
 from .raster import ambient_occlusion, draw_lines, rasterise_triangles, splat_spheres
@@ -148,7 +149,7 @@ class View3D:
         w, h, cam = self.width, self.height, self.camera
         signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
         rot = body.rotation()
-        if body.shape == "sphere":
+        if body.shape == Shape.SPHERE:
             corners = body.x + body.radius * signs
         else:
             corners = body.x + (signs * body.half) @ rot.T
@@ -168,7 +169,7 @@ class View3D:
              + self._to_cam[:, 2])
         o = np.asarray(cam.position, float) - body.x
         with np.errstate(invalid="ignore", divide="ignore"):
-            if body.shape == "sphere":
+            if body.shape == Shape.SPHERE:
                 a = (d * d).sum(axis=-1)
                 b = d @ o
                 disc = b * b - a * (o @ o - body.radius ** 2)
@@ -252,7 +253,7 @@ class View3D:
         segs = geom.seg
         box_edges = []
         for body in bodies:
-            if body.shape == "box":
+            if body.shape == Shape.BOX:
                 c = body.x + box_corners(-body.half, body.half) @ body.rotation().T
                 box_edges += [(c[a], c[b]) for a, b in BOX_EDGES]
         if box_edges:
