@@ -274,6 +274,20 @@ def stress_use(ctx, alpha=0.5, t_flow=0.25):
 
 # ---------------------------------------------------------------------------- 3D
 
+def axis_and_diagonal_fits(Hxy, h):
+    """``flank_fit`` of a 3D deposit's column heights (square grid of cell size h) along the x
+    and y mid-lines ("x", "y") and the two diagonals ("diagonal", "anti-diagonal")."""
+    n = Hxy.shape[0]
+    c = n // 2
+    x = (np.arange(n) + 0.5) * h
+    s = (np.arange(n) + 0.5 - n / 2) * h * math.sqrt(2)
+    fits = {"x": flank_fit(x, Hxy[:, c - 1:c + 1].mean(axis=1)),
+            "y": flank_fit(x, Hxy[c - 1:c + 1, :].mean(axis=0))}
+    fits.update({"diagonal": flank_fit(s, np.diag(Hxy)),
+                 "anti-diagonal": flank_fit(s, np.diag(Hxy[:, ::-1]))})
+    return fits
+
+
 def release_3d(ctx, alpha, flip=0.0, seed=0, floor=0.8, yield_set="box"):
     """Coarse 3D release; flank slopes along the x and y mid-lines and the two diagonals.
     ``floor``: side of the square domain [m] (the scene's 0.8; the block stays in the middle)."""
@@ -294,15 +308,7 @@ def release_3d(ctx, alpha, flip=0.0, seed=0, floor=0.8, yield_set="box"):
                                  f"material.yield={yield_set}"])
         r = simulate(sc, sample_dt=0.05, settle_speed=SETTLE_SPEED, settle_time=0.3, min_time=0.5)
         Hxy = column_heights(r.model, r.state)
-        h = r.model.grid.cell_size
-        n = Hxy.shape[0]
-        c = n // 2
-        x = (np.arange(n) + 0.5) * h
-        axis = {"x": Hxy[:, c - 1:c + 1].mean(axis=1), "y": Hxy[c - 1:c + 1, :].mean(axis=0)}
-        s = (np.arange(n) + 0.5 - n / 2) * h * math.sqrt(2)
-        diag = {"diagonal": np.diag(Hxy), "anti-diagonal": np.diag(Hxy[:, ::-1])}
-        fits = {k: flank_fit(x, v) for k, v in axis.items()}
-        fits.update({k: flank_fit(s, v) for k, v in diag.items()})
+        fits = axis_and_diagonal_fits(Hxy, r.model.grid.cell_size)
         return {"fits": {k: {"left": f["left"], "right": f["right"], "mean": f["mean"]}
                          for k, f in fits.items()},
                 "axis_angle": float(np.nanmean([fits["x"]["mean"], fits["y"]["mean"]])),

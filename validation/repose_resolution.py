@@ -60,15 +60,10 @@ def turned_block(ctx, alpha, shape, h=0.02):
                       m=state.m[keep].copy())
         r = simulate(sc, sample_dt=0.05, settle_speed=repose.SETTLE_SPEED, settle_time=0.3,
                      min_time=0.5, model_state=(model, state))
-        H = column_heights(r.model, r.state)
-        n = H.shape[0]
-        mid = n // 2
-        x = (np.arange(n) + 0.5) * r.model.grid.cell_size
-        s = (np.arange(n) + 0.5 - n / 2) * r.model.grid.cell_size * math.sqrt(2)
-        axes = [repose.flank_fit(x, H[:, mid - 1:mid + 1].mean(axis=1))["mean"],
-                repose.flank_fit(x, H[mid - 1:mid + 1, :].mean(axis=0))["mean"]]
-        diagonals = [repose.flank_fit(s, np.diag(H))["mean"],
-                     repose.flank_fit(s, np.diag(H[:, ::-1]))["mean"]]
+        fits = repose.axis_and_diagonal_fits(column_heights(r.model, r.state),
+                                             r.model.grid.cell_size)
+        axes = [fits["x"]["mean"], fits["y"]["mean"]]
+        diagonals = [fits["diagonal"]["mean"], fits["anti-diagonal"]["mean"]]
         return {"axes": float(np.nanmean(axes)), "diagonals": float(np.nanmean(diagonals)),
                 "t_end": float(r.state.t), "_runs": [run_record(CASE, label, r)]}
 
