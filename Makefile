@@ -21,8 +21,11 @@ demo: $(STAMP)
 	@echo "demo: frames in runs/demo/frames, preview at runs/demo/preview.png,"
 	@echo "      images in runs/demo/render, movie at runs/demo/movie.mp4"
 
+# the suite on TEST_WORKERS processes (pytest-xdist), whole files per process so that a file's
+# shared fixtures run once; TEST_WORKERS=0 runs it in this process
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile tests
 
 # slow (about an hour on 2 cores): writes docs/validation/README.md and its plots;
 # e.g. make validate VALIDATE_ARGS="--quick" or VALIDATE_ARGS="--only repose --reuse"
