@@ -7,9 +7,9 @@ particle at 1M particles).
 
 The scene: a cube of packed sand of n^3 cells (h = 10 mm, 8 particles per cell: 8 n^3
 particles; n = 50 gives 1M) in the corner of a cubic domain --domain-factor (default 1.5)
-times as wide, alpha 0.5. (Memory also grows with the empty domain: the model keeps
-whole-domain operators and the warm starts are whole-domain arrays; --domain-factor 2.56 puts
-1M particles in a 128^3 domain.)
+times as wide, alpha 0.5. (The empty domain costs its solid mask only, ~17 B per cell, since
+the warm starts are kept over the active region; --domain-factor 2.56 puts 1M particles in a
+128^3 domain.)
 Each count runs in its own process, which first steps a tiny scene (so that Numba's compiled
 code is loaded and counted in the baseline), then resets the kernel's peak-RSS counter
 (/proc/self/clear_refs; Linux), builds the scene and takes --steps steps (default 2: the

@@ -32,7 +32,7 @@ def _measure(ctx, name, overrides, label):
         h = grid.cell_size
         g = abs(model.gravity[-1])
         rho = model.material.density
-        p_cell, p_wall = model.pressure.unpack(state.pressure)
+        p_cell, p_wall = model.pressure.unpack(model.whole(state.pressure, "pressure"))
         Hc = column_heights(model, state)
         surface = float(Hc.mean())
         z = (np.arange(grid.shape[-1]) + 0.5) * h
@@ -47,7 +47,7 @@ def _measure(ctx, name, overrides, label):
                "z": z, "p_profile": prof / (rho * g), "dim": d, "v_max": float(np.abs(state.v).max()),
                "_runs": [run_record(CASE, label, r)]}
         if d == 2 and model.material.alpha > 0:
-            s_diag, _ = model.friction.stresses(state.stress)
+            s_diag, _ = model.friction.stresses(model.whole(state.stress, model.friction_kind))
             mid = grid.shape[0] // 2
             syy = (p_cell[mid] - s_diag[1][mid])  # compressive vertical stress p - s_yy
             out["syy_mid"] = syy / (rho * g)

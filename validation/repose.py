@@ -231,12 +231,14 @@ def stress_use(ctx, alpha=0.5, t_flow=0.25):
 
         def sample(model, state):
             if abs(state.t - t_flow) < 1e-6:
-                snaps["flow"] = (state.pressure.copy(), state.stress.copy(), state.x.copy())
+                snaps["flow"] = (model.whole(state.pressure, "pressure"),
+                                 model.whole(state.stress, model.friction_kind), state.x.copy())
 
         r = simulate(sc, sample_dt=0.05, settle_speed=SETTLE_SPEED, settle_time=0.3,
                      min_time=0.5, on_sample=sample)
         model, state = r.model, r.state
-        snaps["rest"] = (state.pressure.copy(), state.stress.copy(), state.x.copy())
+        snaps["rest"] = (model.whole(state.pressure, "pressure"),
+                         model.whole(state.stress, model.friction_kind), state.x.copy())
         out = {"_runs": [run_record(CASE, label, r)]}
         for key, (P, S, X) in snaps.items():
             p_cell, p_wall = model.pressure.unpack(P)

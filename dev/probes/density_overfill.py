@@ -161,11 +161,11 @@ def hydro():
         ratios = []
         while state.t < 0.5 - 1e-12:
             st.step(model, state, st.time_step(model, state, 0.5 - state.t))
-            _, p_wall = model.pressure.unpack(state.pressure)
+            _, p_wall = model.pressure.unpack(model.whole(state.pressure, "pressure"))
             floor = p_wall[d - 1][(slice(None),) * (d - 1) + (0,)].sum() * h ** (d - 1)
             ratios.append(float(floor) / weight)
         st.correct_density, st.solve_stresses = _ORIG
-        p_cell, _ = model.pressure.unpack(state.pressure)
+        p_cell, _ = model.pressure.unpack(model.whole(state.pressure, "pressure"))
         surface = float(column_heights(model, state).mean())
         z = (np.arange(grid.shape[-1]) + 0.5) * h
         prof = p_cell.mean(axis=tuple(range(d - 1)))
@@ -174,7 +174,7 @@ def hydro():
         r = np.array(ratios)
         syy = ""
         if d == 2 and model.material.alpha > 0:      # validation's sigma_yy = p - s_yy at mid-width
-            s_diag, _ = model.friction.stresses(state.stress)
+            s_diag, _ = model.friction.stresses(model.whole(state.stress, model.friction_kind))
             mid = grid.shape[0] // 2
             col = p_cell[mid] - s_diag[1][mid]
             syy = f"; d(sigma_yy)/dz / (rho g) at mid-width {-np.polyfit(z[deep], col[deep], 1)[0] / (rho * g):.4f}"

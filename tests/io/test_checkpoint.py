@@ -111,7 +111,7 @@ def test_edited_arrays_and_other_formats_are_refused(tmp_path):
     with pytest.raises(CheckpointError, match="checksum"):
         load_checkpoint(tmp_path)
     meta = json.loads(arrays["meta"].tobytes().decode())
-    for fmt in (0, 3, "2", 2.0, True):
+    for fmt in (0, 4, "3", 3.0, True):
         np.savez(path, **dict(arrays, meta=np.frombuffer(json.dumps(dict(meta, format=fmt)).encode(),
                                                          dtype=np.uint8)))
         with pytest.raises(CheckpointError, match="checkpoint format"):

@@ -40,9 +40,11 @@ def assert_same_frames(a, b):
                 assert np.array_equal(da[key], db[key]), (name, key)
     # the full float64 state at the end, warm starts included
     sa, sb = load_checkpoint(a).state, load_checkpoint(b).state
-    for key in ("x", "v", "m", "pressure", "stress", "density_potential"):
+    for key in ("x", "v", "m"):
+        assert np.array_equal(getattr(sa, key), getattr(sb, key)), key
+    for key in ("pressure", "stress", "density_potential"):     # region.RegionArrays
         va, vb = getattr(sa, key), getattr(sb, key)
-        assert (va is None and vb is None) or np.array_equal(va, vb), key
+        assert (va is None and vb is None) or va.same(vb), key
     assert sa.t == sb.t and sa.steps == sb.steps
 
 

@@ -74,7 +74,7 @@ def test_hydrostatic_pressure_in_column_at_rest():
     rho_g = model.material.density * 9.81
     phi = particles_to_grid(model, state).phi
     surface = phi.sum(axis=1).mean() * grid.cell_size
-    p_cell, p_wall = model.pressure.unpack(state.pressure)
+    p_cell, p_wall = model.pressure.unpack(model.whole(state.pressure, "pressure"))
     z = (np.arange(grid.shape[1]) + 0.5) * grid.cell_size
     deep = z < surface - 3 * grid.cell_size
     slope = np.polyfit(z[deep], p_cell[:, deep].mean(axis=0), 1)[0]
@@ -113,16 +113,17 @@ def test_active_region_gives_the_whole_domain_solution(dim):
     size = [0.6, 0.3] if dim == 2 else [0.5, 0.5, 0.2]
     hi = [0.3, 0.12] if dim == 2 else [0.16, 0.16, 0.1]
     lo = [0.2, 0.0] if dim == 2 else [0.08, 0.08, 0.0]
-    states, cells = [], []
+    states, cells, pressures = [], [], []
     for active in (False, True):
         model, state = make(size, 0.02, [{"shape": "box", "min": lo, "max": hi}],
                             solver={"active_region": active, "staggered_inner_reduction": 0.0})
         stats = run_to(model, state, 0.08)
         states.append(state)
         cells.append(max(st.region_cells for st in stats))
+        pressures.append(model.whole(state.pressure, "pressure"))
     assert cells[1] < 0.5 * cells[0]
     assert np.abs(states[0].x - states[1].x).max() < 1e-3 * 0.02
-    assert np.abs(states[0].pressure - states[1].pressure).max() < 1e-3 * np.abs(states[0].pressure).max()
+    assert np.abs(pressures[0] - pressures[1]).max() < 1e-3 * np.abs(pressures[0]).max()
 
 
 def test_collapse_throws_no_grains_up_at_frame_boundaries():

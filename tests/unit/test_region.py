@@ -31,3 +31,35 @@ def test_packed_warm_starts_survive_a_crop_and_a_paste(shape, yield_set):
     cells = rng.standard_normal(shape)
     inner = region.crop_cells(cells)
     assert np.array_equal(region.crop_cells(region.paste_cells(inner, shape)), inner)
+
+
+@pytest.mark.parametrize("shape", [(12, 10), (8, 7, 6)])
+@pytest.mark.parametrize("yield_set", ["cone", "box"])
+def test_kept_arrays_start_the_next_region_as_a_whole_domain_paste_and_crop_would(shape, yield_set):
+    """``Region.keep`` / ``Region.take`` between two overlapping boxes (one sticking out of the
+    other on every side) give bitwise the start that pasting into a whole-domain array of zeros
+    and cropping gave; boxes that only touch share their common faces; ``whole`` is that paste."""
+    dim = len(shape)
+    mask = SolidMask(Grid(shape, 0.1))
+    whole = Region.build(mask, (0,) * dim, shape, yield_set=yield_set)
+    first = Region.build(mask, (1,) * dim, tuple(n - 3 for n in shape), yield_set=yield_set)
+    boxes = [((3,) * dim, tuple(n - 1 for n in shape)),      # overlaps, sticks out
+             ((0,) * dim, (1,) * dim),                       # touches the low corner only
+             ((0,) * dim, shape)]                            # the whole domain
+    rng = np.random.default_rng(5)
+    for kind in ("pressure", "friction", "cells"):
+        local = None if kind == "cells" else getattr(first, kind)
+        big = None if kind == "cells" else getattr(whole, kind)
+        vec = rng.standard_normal(first.grid.shape if kind == "cells" else local.packing.size)
+        kept = first.keep(vec, local, kind)
+        pasted = (first.paste_cells(vec, shape) if kind == "cells"
+                  else first.paste_packed(vec, local, big))
+        flat = np.concatenate([a.ravel() for a in kept.whole(shape)])
+        assert np.array_equal(flat, pasted.ravel())
+        for lo, hi in boxes:
+            nxt = Region.build(mask, lo, hi, yield_set=yield_set)
+            target = None if kind == "cells" else getattr(nxt, kind)
+            expect = (nxt.crop_cells(pasted) if kind == "cells"
+                      else nxt.crop_packed(pasted, big, target))
+            got = nxt.take(kept, target)
+            assert got.shape == expect.shape and np.array_equal(got, expect), (kind, lo, hi)

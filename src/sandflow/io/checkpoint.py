@@ -25,19 +25,22 @@ from .frames import atomic_write_bytes
 # the name lives in run_folder; CHECKPOINT_NAME and checkpoint_path stay importable from here
 from .folder import CHECKPOINT_NAME, checkpoint_path
 from ..solver.bodies import RigidBody
-from ..solver.state import State
+from ..solver.state import RegionArrays, State
 
-CHECKPOINT_FORMAT = 2
-"""Format 2 (since issue 16): the record carries a SHA-256 over the record and every array
-(``_checksum``)."""
-LEGACY_FORMATS = (1,)
-"""Older formats still read, so that a run folder written before them resumes: format 1 (up to
-621abda) is format 2 without the checksum, its classes named by their module paths before the
-``solver/`` subpackage (``CHECKPOINT_TYPES`` keeps those names)."""
+CHECKPOINT_FORMAT = 3
+"""Format 3 (issue 14): the solvers' warm starts are ``region.RegionArrays`` (the arrays of the
+region the last step worked on, with their box) instead of whole-domain arrays. Format 2 (since
+issue 16): the record carries a SHA-256 over the record and every array (``_checksum``)."""
+LEGACY_FORMATS = (1, 2)
+"""Older formats still read, so that a run folder written before them resumes: format 2 is
+format 3 with whole-domain warm-start arrays (the step converts them, ``Model.warm_start``);
+format 1 (up to 621abda) is format 2 without the checksum, its classes named by their module
+paths before the ``solver/`` subpackage (``CHECKPOINT_TYPES`` keeps those names)."""
 
 CHECKPOINT_TYPES: dict[str, type] = {
     "sandflow.solver.bodies:RigidBody": RigidBody,
     "sandflow.bodies:RigidBody": RigidBody,     # written before the solver/ subpackage (issue 15)
+    "sandflow.solver.state:RegionArrays": RegionArrays,    # the warm starts, since format 3
 }
 """The only classes a checkpoint may name (``module:qualname`` as written, old names included).
 A checkpoint is data: a name outside this table is refused, never imported (issue 16)."""
@@ -170,7 +173,7 @@ def load_checkpoint(out_dir: Path) -> Checkpoint:
         raise CheckpointError(f"{path}: checkpoint format {found!r}; this sandflow "
                               f"reads formats {', '.join(map(str, (*LEGACY_FORMATS, CHECKPOINT_FORMAT)))}"
                               " (start the run again without --resume)")
-    if found == CHECKPOINT_FORMAT and meta.get("checksum") != _checksum(arrays, meta):
+    if found >= 2 and meta.get("checksum") != _checksum(arrays, meta):
         raise CheckpointError(f"{path}: the checkpoint's arrays do not match its checksum "
                               "(damaged or edited); start the run again without --resume")
     if not isinstance(meta.get("fields"), dict) or not isinstance(meta.get("frame"), int):

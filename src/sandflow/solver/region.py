@@ -10,10 +10,15 @@ transfer stencils reach one cell), so the walls of the box carry no stress and t
 that of the whole domain (tested: positions agree to the QP tolerance). Box corners are rounded to multiples of ``quantum`` cells so that
 consecutive steps usually reuse the same region (its operators are cached).
 
-Warm starts are kept as whole-domain arrays in the State and cropped in / pasted out here:
-``crop_packed`` and ``paste_packed`` for the pressure and stress QPs' packed unknowns (each
-problem's ``layouts`` say where its parts lie), ``crop_cells`` and ``paste_cells`` for cell
-arrays (the density correction's potential).
+Warm starts are kept between steps as ``RegionArrays``: the arrays of the region the step
+worked on, with the box they cover, so that they cost memory for the sand and not for the
+domain (issue 14). ``Region.keep`` stores a problem's packed unknowns, ``Region.take`` gives the
+next region's problem its start: the stored values where the two boxes overlap, zero elsewhere
+(exactly what pasting into a whole-domain array of zeros and cropping it would give, which is
+how the warm starts were carried before; ``RegionArrays.whole`` still gives that array, for
+readers of a state). Each problem's ``layouts`` say where its parts lie. ``crop_packed`` /
+``paste_packed`` and ``crop_cells`` / ``paste_cells`` convert whole-domain arrays (a state from
+a checkpoint written before the region arrays).
 """
 from __future__ import annotations
 
@@ -27,6 +32,7 @@ from .friction import FrictionProblem
 from .friction_cone import ConeFrictionProblem
 from .grid import Grid, SolidMask
 from .pressure import PressureProblem
+from .state import RegionArrays
 
 
 @dataclass
@@ -78,6 +84,39 @@ class Region:
             full[lead + self._slices(extra)] = arr
             out.append(full)
         return out
+
+    def keep(self, vec: np.ndarray, local, kind: str) -> RegionArrays:
+        """The packed unknowns ``vec`` of this region's problem ``local`` (``self.pressure``,
+        ``self.friction``; for ``kind="cells"`` a cell array) as ``RegionArrays`` (copies)."""
+        if kind == "cells":
+            parts, layouts = [np.array(vec, float).reshape(self.grid.shape)], [()]
+        else:
+            parts = [np.array(p) for p in local.packing.unpack(vec)]
+            layouts = [tuple(x) for x in local.layouts]
+        return RegionArrays(kind, tuple(self.lo), tuple(self.hi), layouts, parts)
+
+    def take(self, kept: RegionArrays, local) -> np.ndarray:
+        """The start of this region's problem ``local`` from arrays kept over another box: the
+        kept values where the boxes overlap, zero elsewhere, packed as ``local`` packs (a cell
+        array of the region's shape for ``kept.kind == "cells"``)."""
+        shapes = [self.grid.shape] if kept.kind == "cells" else local.packing.shapes
+        layouts = [()] if kept.kind == "cells" else local.layouts
+        out = []
+        for arr, extra, shape in zip(kept.parts, layouts, shapes):
+            part = np.zeros(shape)
+            dst, src = [], []
+            for k, (a, b, ka, kb) in enumerate(zip(self.lo, self.hi, kept.lo, kept.hi)):
+                e = 1 if k in extra else 0
+                lo, hi = max(a, ka), min(b, kb) + e
+                if hi <= lo:
+                    break
+                dst.append(slice(lo - a, hi - a))
+                src.append(slice(lo - ka, hi - ka))
+            else:
+                lead = (slice(None),) * (part.ndim - self.grid.dim)
+                part[lead + tuple(dst)] = arr[lead + tuple(src)]
+            out.append(part)
+        return out[0] if kept.kind == "cells" else np.concatenate([p.ravel() for p in out])
 
     def crop_packed(self, vec: np.ndarray, whole, local) -> np.ndarray:
         """The packed unknowns ``vec`` of the whole-domain problem ``whole`` cut down to the

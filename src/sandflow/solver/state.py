@@ -7,11 +7,50 @@ import numpy as np
 
 
 @dataclass
+class RegionArrays:
+    """Arrays laid out over the cell box [lo, hi) of the grid: ``parts[i]`` is node-aligned on
+    the axes ``layouts[i]`` (``Region.crop``), so along such an axis it has hi - lo + 1 entries
+    (with any leading component axes). ``kind`` names what they are (``"pressure"``,
+    ``"friction:cone"``, ``"friction:box"``, ``"cells"``), so that a start is never taken from
+    the unknowns of another problem. Values are in the units the caller stored (Pa for the
+    warm starts)."""
+
+    kind: str
+    lo: tuple
+    hi: tuple
+    layouts: list
+    parts: list
+
+    def whole(self, shape) -> list[np.ndarray]:
+        """The parts as arrays over the whole grid of cell shape ``shape``, zero outside the
+        box."""
+        out = []
+        for arr, extra in zip(self.parts, self.layouts):
+            full = np.zeros(arr.shape[:arr.ndim - len(shape)]
+                            + tuple(n + (1 if k in extra else 0) for k, n in enumerate(shape)))
+            lead = (slice(None),) * (arr.ndim - len(shape))
+            full[lead + tuple(slice(a, b + (1 if k in extra else 0))
+                              for k, (a, b) in enumerate(zip(self.lo, self.hi)))] = arr
+            out.append(full)
+        return out
+
+    def same(self, other: "RegionArrays | None") -> bool:
+        """Bitwise equality (box, kind and every entry)."""
+        return (other is not None and self.kind == other.kind
+                and tuple(self.lo) == tuple(other.lo) and tuple(self.hi) == tuple(other.hi)
+                and [tuple(x) for x in self.layouts] == [tuple(x) for x in other.layouts]
+                and len(self.parts) == len(other.parts)
+                and all(a.shape == b.shape and np.array_equal(a, b)
+                        for a, b in zip(self.parts, other.parts)))
+
+
+@dataclass
 class State:
     """x: positions (N, d) [m]; v: velocities (N, d) [m/s]; m: masses (N,) [kg] (per unit depth
     in 2D); t: time [s]. The warm starts are kept in physical units (Pa) so that they survive a
     change of time step: pressure (cell and wall-face pressures), friction stress unknowns, and the
-    density-correction potential (scaled, dimensionless). bodies: the rigid bodies
+    density-correction potential (scaled, dimensionless), each a ``RegionArrays`` over the
+    region of the step that left it (a whole-domain array in a state from an older checkpoint). bodies: the rigid bodies
     (``bodies.RigidBody``), which evolve with the sand."""
 
     x: np.ndarray

@@ -30,17 +30,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from . import transfer
 from .bodies import push_particles_out, resolve_wall_contact
 from .colliders import push_out, solid_cells
-from .config import Material, SolverSettings
+from .config import Material, SolverSettings, YieldSet
 from .coupling import Coupling, NeutralCoupling, couple
 from .grid import Grid, SolidMask, pad_axis, take
 from .operators import divergence
-from .region import Region, RegionCache
+from .region import Region, RegionArrays, RegionCache
 from .state import State
 
 
@@ -93,13 +94,54 @@ class Model:
             self.gravity = tuple([0.0] * (self.grid.dim - 1) + [-9.81])
         self.gravity = np.asarray(self.gravity, float)
         self.mask = SolidMask(self.grid, solid_cells(self.grid, self.colliders))
-        yield_set = self.material.yield_set
-        self.full_region = Region.build(self.mask, (0,) * self.grid.dim, self.grid.shape,
-                                        yield_set=yield_set)
-        self.pressure = self.full_region.pressure      # whole-domain packing of the warm starts
-        self.friction = self.full_region.friction
         self.regions = RegionCache(self.mask, margin=self.settings.region_margin,
-                                   yield_set=yield_set)
+                                   yield_set=self.material.yield_set)
+
+    @cached_property
+    def full_region(self) -> Region:
+        """The whole domain as one region: built only when a step works on all of it
+        (active_region off), or to read or convert whole-domain arrays."""
+        return Region.build(self.mask, (0,) * self.grid.dim, self.grid.shape,
+                            yield_set=self.material.yield_set)
+
+    @property
+    def pressure(self):
+        """The whole domain's pressure problem (its packing lays out ``whole_pressure``)."""
+        return self.full_region.pressure
+
+    @property
+    def friction(self):
+        """The whole domain's friction problem (its packing lays out ``whole_stress``)."""
+        return self.full_region.friction
+
+    @property
+    def friction_kind(self) -> str:
+        """The ``RegionArrays.kind`` of this yield set's stress unknowns."""
+        return f"friction:{YieldSet(self.material.yield_set).value}"
+
+    def warm_start(self, kept, kind: str):
+        """A warm start as ``RegionArrays``: as kept, or converted from a whole-domain array (a
+        state restored from a checkpoint written before the region arrays); None when there is
+        none or it holds the unknowns of another problem (a run resumed with the other yield
+        set)."""
+        if kept is None or isinstance(kept, RegionArrays):
+            return kept if kept is None or kept.kind == kind else None
+        full = self.full_region
+        if kind == "cells":
+            return full.keep(kept, None, "cells") if kept.shape == full.grid.shape else None
+        problem = full.pressure if kind == "pressure" else full.friction
+        return full.keep(kept, problem, kind) if kept.size == problem.packing.size else None
+
+    def whole(self, kept, kind: str) -> np.ndarray | None:
+        """A warm start of ``state`` (``state.pressure``, ``state.stress``, with ``kind``
+        "pressure" or ``self.friction_kind``) as the whole domain's packed vector, zero outside
+        the region it was kept on (``self.pressure.unpack``, ``self.friction.stresses`` read
+        it); for ``"cells"`` a whole-domain cell array."""
+        kept = self.warm_start(kept, kind)
+        if kept is None:
+            return None
+        parts = kept.whole(self.grid.shape)
+        return parts[0] if kind == "cells" else np.concatenate([a.ravel() for a in parts])
 
     @property
     def scale(self) -> float:
@@ -265,9 +307,8 @@ def correct_density(model: Model, region: Region, state: State, fields: GridFiel
     stats.max_phi = over + 1.0 if fields.phi[fluid].size else 0.0
     passes = 0
     if s.density_correction and over > s.density_tol:
-        full = (np.zeros(model.grid.shape) if state.density_potential is None
-                else state.density_potential)
-        y0 = region.crop_cells(full).ravel()
+        y0 = (np.zeros(grid.shape) if state.density_potential is None else
+              region.take(model.warm_start(state.density_potential, "cells"), None)).ravel()
         phi_solid = coupling.phi_solid
         unit = model.material.density * grid.cell_volume
         phi = fields.phi
@@ -276,8 +317,7 @@ def correct_density(model: Model, region: Region, state: State, fields: GridFiel
                 phi, y0, tol=s.density_tol_solve, rtol=DENSITY_PASS_RTOL if passes else 0.0,
                 max_iter=s.max_qp_iterations, phi_solid=phi_solid)
             if passes == 0:
-                state.density_potential = region.paste_cells(res.x.reshape(grid.shape),
-                                                             model.grid.shape)
+                state.density_potential = region.keep(res.x, None, "cells")
             stats.density_iterations += res.iterations
             stats.density_residual = max(stats.density_residual, res.residual)
             # the first pass moves the particles by the QP's own displacement, which the
@@ -353,11 +393,10 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
     phi_total = np.minimum(phi_total, 1.0 + s.pressure_overfill)
     to_hat = dt * dt / model.scale
     p = (np.zeros(pressure.packing.size) if state.pressure is None else
-         region.crop_packed(state.pressure, model.pressure, pressure) * to_hat)
-    if state.stress is not None and state.stress.size != model.friction.packing.size:
-        state.stress = None     # a warm start of the other yield set (a resumed run)
-    u = (np.zeros(friction.packing.size) if state.stress is None else
-         region.crop_packed(state.stress, model.friction, friction) * to_hat)
+         region.take(model.warm_start(state.pressure, "pressure"), pressure) * to_hat)
+    stress_start = model.warm_start(state.stress, model.friction_kind)
+    u = (np.zeros(friction.packing.size) if stress_start is None else
+         region.take(stress_start, friction) * to_hat)
     alpha = model.material.alpha
     wall_mu = model.material.wall_friction
     q_prev = None
@@ -411,8 +450,8 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
         if f_term is not None:
             m_final[f_term.inert] = 0.0
         stats.yield_ratio = friction.yield_ratio(u, m_final)
-    state.pressure = region.paste_packed(p / to_hat, pressure, model.pressure)
-    state.stress = region.paste_packed(u / to_hat, friction, model.friction)
+    state.pressure = region.keep(p / to_hat, pressure, "pressure")
+    state.stress = region.keep(u / to_hat, friction, model.friction_kind)
     phi_next = phi_total - divergence(mask, q)
     fluid = mask.fluid_cell
     stats.max_phi_predicted = float(phi_next[fluid].max()) if fluid.any() else 0.0
