@@ -17,6 +17,8 @@ import numpy as np
 
 from .solver.bodies import RigidBody, Shape
 from .solver.colliders import BoxCollider, MovingCollider
+from .solver.emitters import BoxRegion, Emitter, SphereRegion
+from .solver.kinematics import orientation_columns
 from .solver.calibration import CalibrationRangeError
 from .solver.config import FLIP_BLENDS, FlipBlend, Material, SolverSettings, YieldSet
 
@@ -45,6 +47,7 @@ class Scene:
     sand: list[dict] = field(default_factory=list)
     colliders: list = field(default_factory=list)    # BoxCollider | MovingCollider, in scene order
     bodies: list[RigidBody] = field(default_factory=list)
+    emitters: list = field(default_factory=list)     # emitters.Emitter, in scene order
     source: dict = field(default_factory=dict)
     output: "OutputOptions" = field(default_factory=lambda: OutputOptions())
     overrides: tuple[str, ...] = ()
@@ -131,7 +134,7 @@ def load_scene(path: str | Path, overrides=None) -> Scene:
 
 def parse_scene(data: dict) -> Scene:
     _check_keys("", data, {"version", "domain", "material", "time", "particles", "solver",
-                           "sand", "collider", "body", "output"})
+                           "sand", "collider", "body", "emitter", "output"})
     version = data.get("version", SCHEMA_VERSION)
     if version != SCHEMA_VERSION:
         raise SceneError(f"version = {version!r}: this sandflow reads scene version {SCHEMA_VERSION}")
@@ -203,15 +206,18 @@ def parse_scene(data: dict) -> Scene:
     seed = int(_number("particles", "seed", par.get("seed", 0), low=0, integer=True))
 
     sand = [_parse_sand(i, item, size) for i, item in enumerate(_array(data, "sand"))]
-    if not sand:
-        raise SceneError("no [[sand]] block: a scene needs at least one")
+    emitters = [_parse_emitter(i, item, size, end)
+                for i, item in enumerate(_array(data, "emitter"))]
+    if not sand and not emitters:
+        raise SceneError("no [[sand]] block: a scene needs at least one (or an [[emitter]])")
     colliders = [_parse_collider(i, item, size, end)
                  for i, item in enumerate(_array(data, "collider"))]
     bodies = [_parse_body(i, item, size, density) for i, item in enumerate(_array(data, "body"))]
     output = parse_output(_table(data, "output"), dim)
     return Scene(size=size, cell_size=h, gravity=gravity, material=material, settings=settings,
                  end=end, fps=fps, per_cell=per_cell, jitter=jitter, seed=seed, sand=sand,
-                 colliders=colliders, bodies=bodies, source=data, output=output)
+                 colliders=colliders, bodies=bodies, emitters=emitters, source=data,
+                 output=output)
 
 
 def _array(data, name):
@@ -263,8 +269,9 @@ def _inside(table, key, point, size):
         raise SceneError(f"{table} {key} = {list(point)}: outside the domain [0, {list(size)}]")
 
 
-def _parse_sand(i, item, size):
-    table = f"[[sand]] #{i + 1}"
+def _parse_sand(i, item, size, table=None):
+    """[[sand]] (or, with ``table``, another entry with a sand block's shape keys)."""
+    table = table or f"[[sand]] #{i + 1}"
     dim = len(size)
     shape = item.get("shape")
     common = {"shape", "velocity"}
@@ -360,20 +367,75 @@ def _parse_body(i, item, size, sand_density):
 
 
 def _keyframes(table, value, dim):
-    """[[t, x, y(, z)], ...]: times >= 0, strictly increasing."""
-    what = f"[[t, {', '.join('xyz'[:dim])}], ...]"
+    """[[t, x, y(, z)], ...], or with the orientation in every row [[t, x, y, angle_deg], ...]
+    (2D) / [[t, x, y, z, qw, qx, qy, qz], ...] (3D, unit quaternions): times >= 0, strictly
+    increasing."""
+    axes = ", ".join("xyz"[:dim])
+    turned = f"[t, {axes}, angle_deg]" if dim == 2 else f"[t, {axes}, qw, qx, qy, qz]"
+    what = f"[[t, {axes}], ...] or [{turned}, ...]"
     if not isinstance(value, list) or not value:
         raise SceneError(f"{table} keyframes = {value!r}: must be a list of rows {what}")
+    lengths = (dim + 1, dim + 1 + orientation_columns(dim))
     rows = []
     for row in value:
-        if not isinstance(row, list) or len(row) != dim + 1:
-            raise SceneError(f"{table} keyframes: row {row!r} must be [t, {', '.join('xyz'[:dim])}]"
-                             f" (time [s] and the centre [m]; the domain is {dim}D)")
+        if not isinstance(row, list) or len(row) not in lengths:
+            raise SceneError(f"{table} keyframes: row {row!r} must be [t, {axes}] or {turned}"
+                             f" (time [s], the centre [m] and optionally the orientation; the "
+                             f"domain is {dim}D)")
         rows.append(_vector(table, "keyframes", row))
+    if len({len(r) for r in rows}) > 1:
+        raise SceneError(f"{table} keyframes: rows of {len(rows[0])} and {len(rows[-1])} numbers;"
+                         f" give the orientation in every row or in none")
+    if dim == 3 and len(rows[0]) == lengths[1]:
+        for row in rows:
+            _unit_quaternion(table, "keyframes", row[4:])
     times = [r[0] for r in rows]
     if times[0] < 0 or any(b <= a for a, b in zip(times, times[1:])):
         raise SceneError(f"{table} keyframes: times {times} must be >= 0 and strictly increasing")
     return tuple(rows)
+
+
+def _unit_quaternion(table, key, q):
+    """A quaternion [w, x, y, z] of norm 1 (within 1e-3: it is not renormalised silently)."""
+    norm = float(np.linalg.norm(q))
+    if abs(norm - 1.0) > 1e-3:
+        raise SceneError(f"{_where(table, key)}: quaternion {list(q)} has norm {norm:.6g}; an "
+                         f"orientation must be a unit quaternion [w, x, y, z]")
+
+
+def _spin(table, item, dim):
+    """(angular_velocity, pivot) of a [[collider]]: [rad/s] a number in 2D, [wx, wy, wz] in 3D;
+    the pivot [m] it turns about (default: its centre). (None, None) when not given."""
+    if "angular_velocity" not in item:
+        if "pivot" in item:
+            raise SceneError(f"{table} pivot: a pivot needs angular_velocity (the collider turns "
+                             f"about it)")
+        return None, None
+    if "keyframes" in item:
+        raise SceneError(f"{table} angular_velocity: give angular_velocity (and velocity) or "
+                         f"keyframes, not both; keyframe rows carry the orientation")
+    value = item["angular_velocity"]
+    if dim == 2:
+        w = float(_number(table, "angular_velocity", value))
+    else:
+        w = _vector(table, "angular_velocity", value, 3)
+    pivot = _vector(table, "pivot", item["pivot"], dim) if "pivot" in item else None
+    return w, pivot
+
+
+def _check_path_inside(table, key, col, size, end, turns):
+    """A collider that cannot be stopped must not be driven into the domain's walls. Its
+    bounding box is checked where a translating path turns (piecewise linear: the extremes are
+    at these times), and for a turning one also at 1000 even times over [0, end]."""
+    times = list(turns)
+    if col.rotates:
+        times += list(np.linspace(0.0, end, 1001))
+    for t in sorted(times):
+        c, ext = col.centre(t), col.reach(t)
+        if np.any(c - ext < -1e-9) or np.any(c + ext > np.asarray(size) + 1e-9):
+            raise SceneError(f"{table} {key}: at t = {t:g} s the collider (centre {c.round(6).tolist()})"
+                             f" leaves the domain [0, {list(size)}]; a moving collider must stay "
+                             f"inside it until [time] end = {end:g} s")
 
 
 def _parse_collider(i, item, size, end):
@@ -382,7 +444,7 @@ def _parse_collider(i, item, size, end):
     table = f"[[collider]] #{i + 1}"
     dim = len(size)
     shape = item.get("shape")
-    path_keys = {"velocity", "keyframes"}
+    path_keys = {"velocity", "keyframes", "angular_velocity", "pivot"}
     if shape == "box":
         _check_keys(table, item, {"shape", "min", "max", "center", "size"} | path_keys)
     elif shape == "sphere":
@@ -393,6 +455,8 @@ def _parse_collider(i, item, size, end):
         raise SceneError(f"{table}: give velocity or keyframes, not both")
     keyframes = _keyframes(table, item["keyframes"], dim) if "keyframes" in item else None
     velocity = _vector(table, "velocity", item["velocity"], dim) if "velocity" in item else None
+    spin, pivot = _spin(table, item, dim)
+    turns = spin is not None and bool(np.any(np.asarray(spin) != 0))
     placed = [k for k in ("min", "max", "center") if k in item]
     if keyframes is not None and placed:
         raise SceneError(f"{table} {placed[0]}: with keyframes the keyframes place the collider; "
@@ -409,7 +473,7 @@ def _parse_collider(i, item, size, end):
             if any(a >= b for a, b in zip(lo, hi)):
                 raise SceneError(f"{table} min = {list(lo)}, max = {list(hi)}: need min < max on "
                                  f"every axis")
-            if velocity is None or not any(velocity):
+            if (velocity is None or not any(velocity)) and not turns:
                 return BoxCollider(lo, hi)             # static: voxelised
             start = tuple((a + b) / 2 for a, b in zip(lo, hi))
             half = tuple((b - a) / 2 for a, b in zip(lo, hi))
@@ -423,7 +487,7 @@ def _parse_collider(i, item, size, end):
             half = tuple(c / 2 for c in full)
             start = (keyframes[0][1:] if keyframes is not None
                      else _vector(table, "center", item["center"], dim))
-            if keyframes is None and (velocity is None or not any(velocity)):
+            if keyframes is None and (velocity is None or not any(velocity)) and not turns:
                 return BoxCollider(tuple(c - h for c, h in zip(start, half)),
                                    tuple(c + h for c, h in zip(start, half)))
     else:
@@ -435,19 +499,41 @@ def _parse_collider(i, item, size, end):
         start = (keyframes[0][1:] if keyframes is not None
                  else _vector(table, "center", item["center"], dim))
     col = MovingCollider(shape, tuple(start), half=half, radius=radius, velocity=velocity,
-                         keyframes=keyframes)
-    # a collider that cannot be stopped must not be driven into the domain's walls: check its
-    # bounding box where the path turns (piecewise linear: the extremes are at these times)
-    turns = [0.0, end] + ([k[0] for k in keyframes if k[0] < end] if keyframes else [])
-    ext = np.full(dim, radius) if shape == "sphere" else np.asarray(half)
-    for t in sorted(turns):
-        c = col.centre(t)
-        if np.any(c - ext < -1e-9) or np.any(c + ext > np.asarray(size) + 1e-9):
-            key = "keyframes" if keyframes is not None else ("velocity" if velocity else "center")
-            raise SceneError(f"{table} {key}: at t = {t:g} s the collider (centre {c.round(6).tolist()})"
-                             f" leaves the domain [0, {list(size)}]; a moving collider must stay "
-                             f"inside it until [time] end = {end:g} s")
+                         keyframes=keyframes, angular_velocity=spin, pivot=pivot)
+    key = ("keyframes" if keyframes is not None else "angular_velocity" if turns
+           else "velocity" if velocity else "center")
+    times = [0.0, end] + ([k[0] for k in keyframes if k[0] < end] if keyframes else [])
+    _check_path_inside(table, key, col, size, end, times)
     return col
+
+
+# ---------------------------------------------------------------------------- [[emitter]]
+
+def _parse_emitter(i, item, size, end):
+    """[[emitter]]: a region where packed sand appears at ``rate`` between ``start`` and
+    ``stop`` (``emitters``); its shape keys (and velocity) are a [[sand]] block's."""
+    table = f"[[emitter]] #{i + 1}"
+    timing = {"rate", "start", "stop"}
+    try:
+        block = _parse_sand(i, {k: v for k, v in item.items() if k not in timing}, size, table)
+    except SceneError as exc:       # a key the shape does not know may be a near miss of ours
+        for key in item:
+            near = difflib.get_close_matches(key, sorted(timing), n=1)
+            if near and str(exc).startswith(f"unknown key {table} {key}"):
+                raise SceneError(f"unknown key {table} {key} (did you mean '{near[0]}'?)") from None
+        raise
+    if block["shape"] == Shape.BOX:
+        region = BoxRegion(block["min"], block["max"])
+    else:
+        region = SphereRegion(block["center"], block["radius"])
+    if "rate" not in item:
+        raise SceneError(f"missing key {table} rate (packed sand [m^3/s; m^2/s in 2D])")
+    rate = float(_number(table, "rate", item["rate"], low=0))
+    start = float(_number(table, "start", item.get("start", 0.0), low=0))
+    stop = float(_number(table, "stop", item.get("stop", max(end, start))))
+    if stop < start:
+        raise SceneError(f"{table} stop = {stop:g}: must be >= start = {start:g} [s]")
+    return Emitter(region, block["velocity"], rate, start, stop)
 
 
 # ---------------------------------------------------------------------------- [output]

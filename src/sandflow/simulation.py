@@ -26,6 +26,7 @@ from .io.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .solver.bodies import Shape
 from .solver.colliders import BoxCollider, MovingCollider
 from .io.export import write_exports, write_pvd
+from .solver.emitters import Seeding
 from .solver.grid import Grid
 from .io.frames import atomic_write_bytes, write_frame, write_json
 from .solver.particles import particle_mass, seed_box, seed_sphere
@@ -44,8 +45,15 @@ def build(scene: Scene) -> tuple[Model, State]:
     grid = Grid(tuple(round(c / h) for c in scene.size), h)
     static = tuple(c for c in scene.colliders if isinstance(c, BoxCollider))
     movers = tuple(c for c in scene.colliders if isinstance(c, MovingCollider))
+    emitters = tuple(scene.emitters)
+    seeding = Seeding(h, scene.material.density, scene.per_cell, scene.jitter, scene.seed)
     model = Model(grid=grid, material=scene.material, settings=scene.settings,
-                  gravity=scene.gravity, colliders=static, movers=movers)
+                  gravity=scene.gravity, colliders=static, movers=movers, emitters=emitters,
+                  seeding=seeding if emitters else None)
+    for k, emitter in enumerate(emitters):
+        if emitter.rate > 0 and len(emitter.sites(seeding.spacing)) == 0:
+            raise SceneError(f"[[emitter]] #{k + 1}: its region holds no seeding site at this "
+                             f"cell_size (sites every {seeding.spacing:g} m); make it larger")
     rng = np.random.default_rng(scene.seed)
     xs, vs = [], []
     for block in scene.sand:
@@ -55,23 +63,25 @@ def build(scene: Scene) -> tuple[Model, State]:
             pts = seed_sphere(block["center"], block["radius"], h, scene.per_cell, scene.jitter, rng)
         xs.append(pts)
         vs.append(np.broadcast_to(np.asarray(block["velocity"]), pts.shape))
-    x = np.concatenate(xs)
-    v = np.concatenate(vs).astype(float)
+    x = np.concatenate(xs) if xs else np.zeros((0, grid.dim))
+    v = np.concatenate(vs).astype(float) if vs else np.zeros((0, grid.dim))
     # drop particles seeded inside colliders
     keep = np.ones(len(x), bool)
     for col in model.colliders:
         keep &= col.snapped(grid).signed_distance(x) >= 0
     x, v = x[keep], v[keep]
-    if len(x) == 0:
+    if len(x) == 0 and scene.sand:
         raise SceneError("[[sand]]: the sand blocks contain no particles at this cell_size")
     bodies = [b.copy() for b in scene.bodies]
     for body in bodies + model.kinematic_bodies(0.0, 0.0):   # nor inside a body
         keep = body.signed_distance(x) >= 0
         x, v = x[keep], v[keep]
-    if len(x) == 0:
+    if len(x) == 0 and scene.sand:
         raise SceneError("[[sand]]: the sand blocks contain no particles outside the bodies")
     m = np.full(len(x), particle_mass(scene.material.density, h, grid.dim, scene.per_cell))
-    return model, State(x=np.ascontiguousarray(x), v=np.ascontiguousarray(v), m=m, bodies=bodies)
+    emitted = np.zeros(len(emitters), np.int64) if emitters else None
+    return model, State(x=np.ascontiguousarray(x), v=np.ascontiguousarray(v), m=m, bodies=bodies,
+                        emitted=emitted)
 
 
 class SimulationError(RuntimeError):
@@ -107,16 +117,27 @@ class Interrupted(KeyboardInterrupt):
 
 def _frame_arrays(state: State, scene: Scene | None = None) -> dict:
     out = {"t": np.float64(state.t), "x": state.x.astype(np.float32),
-           "v": state.v.astype(np.float32)}
+           "v": state.v.astype(np.float32), "id": np.asarray(state.id, np.int64)}
     if scene is not None and any(c.moves for c in scene.colliders):
         # centres of all [[collider]] entries, in scene order (static ones as written)
         out["collider_x"] = np.array([c.centre(state.t) for c in scene.colliders])
+    if scene is not None and any(getattr(c, "rotates", False) for c in scene.colliders):
+        # orientations of all [[collider]] entries (2D: angle [rad]; 3D: quaternion w, x, y, z)
+        out["collider_q"] = collider_orientations(scene, state.t)
     if state.bodies:
         out["body_x"] = np.array([b.x for b in state.bodies])
         out["body_v"] = np.array([b.v for b in state.bodies])
         out["body_q"] = np.array([b.orientation for b in state.bodies])
         out["body_w"] = np.array([b.omega for b in state.bodies])
     return out
+
+
+def collider_orientations(scene: Scene, t: float) -> np.ndarray:
+    """(C,) angles [rad] in 2D or (C, 4) unit quaternions in 3D of the [[collider]] entries at
+    t, in scene order (those that do not turn: 0 or (1, 0, 0, 0))."""
+    rest = 0.0 if scene.dim == 2 else (1.0, 0.0, 0.0, 0.0)
+    return np.array([c.orientation(t) if getattr(c, "rotates", False) else rest
+                     for c in scene.colliders], float)
 
 
 def advance(model: Model, state: State, t_end: float, on_step=None) -> list[StepStats]:
@@ -187,6 +208,7 @@ def effective_record(scene: Scene) -> dict:
         "solver": dataclasses.asdict(scene.settings),
         "sand": scene.sand,
         "collider": [c.record() for c in scene.colliders],
+        **({"emitter": [e.record() for e in scene.emitters]} if scene.emitters else {}),
         "output": {"formats": scene.output.formats},
     }
     # tables this function does not know (added to the scene format later) count as written
@@ -375,8 +397,9 @@ BASE_BYTES = 250_000_000
 @dataclasses.dataclass(frozen=True)
 class Resources:
     """What a run of a scene needs, estimated before the first step: grid cells, particles
-    (from the sand's volume at the seeding density), memory [bytes], and disk [bytes] for its
-    frames, exports and checkpoint."""
+    (from the sand's volume and what the emitters deliver before [time] end, at the seeding
+    density; every frame counted with the run's last, largest, count), memory [bytes], and disk
+    [bytes] for its frames, exports and checkpoint."""
 
     cells: int
     particles: int
@@ -402,10 +425,11 @@ def estimate_resources(scene: Scene) -> Resources:
     d, h = scene.dim, scene.cell_size
     cells = math.prod(max(1, round(s / h)) for s in scene.size)
     per_volume = scene.per_cell ** d / h ** d
-    particles = int(sum(_sand_volume(b, scene.size) for b in scene.sand) * per_volume)
+    emitted = sum(e.volume_due(scene.end) for e in scene.emitters)   # packed volume emitted
+    particles = int((sum(_sand_volume(b, scene.size) for b in scene.sand) + emitted) * per_volume)
     frames = len(frame_times(scene)) + 1
     memory = BASE_BYTES + BYTES_PER_PARTICLE * particles + BYTES_PER_CELL * cells
-    per_frame = 2 * d * 4 + 8                     # npz: float32 x and v, and zip overhead
+    per_frame = 2 * d * 4 + 8 + 8                 # npz: float32 x and v, int64 id, zip overhead
     formats = set(scene.output.formats)
     per_frame += (2 * d * 4 + 4) * ("ply" in formats) + (2 * d * 4 + 12) * ("vtk" in formats)
     disk = frames * particles * per_frame + (2 * d + 1) * 8 * particles + 8 * 10 * cells

@@ -280,6 +280,10 @@ def test_a_run_folder_written_before_the_solver_subpackage_resumes_bitwise(tmp_p
     assert names == sorted(p.name for p in (old / "frames").glob("*.npz")) and len(names) == 11
     for name in names:
         with np.load(fresh / "frames" / name) as a, np.load(old / "frames" / name) as b:
-            assert sorted(a.files) == sorted(b.files) and "body_x" in a.files
-            for key in a.files:
+            # frames 0-5 were written at 621abda, before the particle ids (issue 17); the
+            # resumed ones carry them, equal to a fresh run's
+            written_then = int(name[:5]) <= 5
+            assert sorted(a.files) == sorted(set(b.files) | ({"id"} if written_then else set()))
+            assert "body_x" in a.files and ("id" in b.files) != written_then
+            for key in b.files:
                 assert np.array_equal(a[key], b[key]), (name, key)

@@ -43,6 +43,12 @@ CHECKPOINT_TYPES: dict[str, type] = {
 A checkpoint is data: a name outside this table is refused, never imported (issue 16)."""
 
 
+LATER_FIELDS = frozenset({"id", "emitted"})
+"""State fields added after format 2 (issue 17: particle ids, emitter counts): a checkpoint
+written without them restores their defaults (ids 0..N-1, no emitter counts), which is what the
+run that wrote it had."""
+
+
 class CheckpointError(ValueError):
     """No usable checkpoint (missing, unreadable or of another format)."""
 
@@ -188,7 +194,7 @@ def load_checkpoint(out_dir: Path) -> Checkpoint:
                 kwargs[name] = _decode(kind, name, arrays)
             except (KeyError, TypeError, ValueError) as exc:
                 raise CheckpointError(f"{path}: cannot restore State.{name} ({exc})") from None
-    missing = known - set(kwargs)
+    missing = known - set(kwargs) - LATER_FIELDS
     if missing:
         raise CheckpointError(f"{path}: lacks State fields {sorted(missing)} (written by another "
                               f"sandflow version)")

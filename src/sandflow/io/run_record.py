@@ -43,23 +43,34 @@ def run_scene(run_dir: str | Path, overrides=()):
     grid = Grid(tuple(round(c / scene.cell_size) for c in scene.size), scene.cell_size)
     boxes = []
     for col in scene.colliders:
-        if getattr(col, "shape", Shape.BOX) == Shape.SPHERE:
+        if _drawn_as_body(col):
             continue            # drawn as a body (``frame_bodies``)
         s = col.snapped(grid)
         boxes.append((np.asarray(s.lo), np.asarray(s.hi)))
     return scene, boxes
 
 
+def _drawn_as_body(col) -> bool:
+    """Sphere colliders and turning box colliders are drawn as (kinematic) bodies, at their
+    frame poses; the other boxes as axis-aligned collider boxes."""
+    return getattr(col, "shape", Shape.BOX) == Shape.SPHERE or getattr(col, "rotates", False)
+
+
 def _sphere_colliders(scene, frame: dict) -> list:
-    """Sphere colliders as bodies to draw, at their frame centres (collider_x) or, without
-    that key, where the scene puts them."""
-    cx = frame.get("collider_x")
+    """Sphere colliders and turning box colliders as bodies to draw, at their frame centres
+    (collider_x) and orientations (collider_q) or, without those keys, where the scene puts
+    them at t = 0."""
+    cx, cq = frame.get("collider_x"), frame.get("collider_q")
+    n = len(scene.colliders)
     out = []
     for k, col in enumerate(scene.colliders):
-        if getattr(col, "shape", Shape.BOX) == Shape.SPHERE:
+        if _drawn_as_body(col):
             body = col.body(0.0, 0.0)
-            if cx is not None and len(cx) == len(scene.colliders):
+            if cx is not None and len(cx) == n:
                 body.x = np.asarray(cx[k], float)
+            if cq is not None and len(cq) == n:
+                q = np.asarray(cq[k], float)
+                body.orientation = float(q) if scene.dim == 2 else q / np.linalg.norm(q)
             out.append(body)
     return out
 
@@ -95,7 +106,7 @@ def frame_colliders(scene, boxes, frame: dict):
                           f"{n} [[collider]] entries in {scene.dim}D, so it must be "
                           f"({n}, {scene.dim})")
     cols = [(col, c) for col, c in zip(scene.colliders, cx)
-            if getattr(col, "shape", Shape.BOX) != Shape.SPHERE]        # spheres: ``frame_bodies``
+            if not _drawn_as_body(col)]        # spheres, turning boxes: ``frame_bodies``
     out = []
     for (col, c), (lo, hi) in zip(cols, boxes):
         shift = c - 0.5 * (np.asarray(col.lo, float) + np.asarray(col.hi, float))

@@ -16,7 +16,8 @@ from enum import StrEnum
 import numpy as np
 
 
-def _quat_to_matrix(q):
+def quat_to_matrix(q):
+    """The rotation matrix of the unit quaternion q = (w, x, y, z)."""
     w, x, y, z = q
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
@@ -25,7 +26,8 @@ def _quat_to_matrix(q):
     ])
 
 
-def _quat_mul(a, b):
+def quat_mul(a, b):
+    """The Hamilton product a b of quaternions (w, x, y, z)."""
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
     return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
@@ -106,7 +108,7 @@ class RigidBody:
         if self.dim == 2:
             c, s = np.cos(self.orientation), np.sin(self.orientation)
             return np.array([[c, -s], [s, c]])
-        return _quat_to_matrix(self.orientation)
+        return quat_to_matrix(self.orientation)
 
     def extent(self) -> float:
         """Radius of a sphere bounding the body [m]."""
@@ -180,7 +182,7 @@ class RigidBody:
             self.orientation += float(dX[d])
         else:
             w = np.concatenate([[0.0], dX[d:]])
-            q = self.orientation + 0.5 * _quat_mul(w, self.orientation)
+            q = self.orientation + 0.5 * quat_mul(w, self.orientation)
             self.orientation = q / np.linalg.norm(q)
 
     def copy(self) -> "RigidBody":

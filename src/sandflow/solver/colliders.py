@@ -1,5 +1,5 @@
 """Colliders: static boxes (signed distance and grid voxelisation), moving (kinematic)
-colliders, and particle push-out.
+colliders, translating and turning (their paths: ``kinematics``), and particle push-out.
 
 Static box colliders are snapped to the cell faces nearest to their corners: the cells inside
 the snapped box are solid, and particles are pushed out of the same snapped box, so the
@@ -20,6 +20,7 @@ import numpy as np
 
 from .bodies import RigidBody, Shape
 from .grid import Grid
+from .kinematics import Path, PathBody, rotation_matrix
 
 
 @dataclass(frozen=True)
@@ -57,13 +58,17 @@ class BoxCollider:
 
 @dataclass(frozen=True)
 class MovingCollider:
-    """A kinematic box or sphere whose centre follows a prescribed path (no rotation).
+    """A kinematic box or sphere on a prescribed path, translating and turning
+    (``kinematics.Path``).
 
-    shape: "box" or "sphere". half: half extents [m] (box); radius [m] (sphere).
+    shape: "box" or "sphere". half: half extents [m] (box, in its own axes); radius [m] (sphere).
     Path, one of:
-    - constant velocity: c(t) = start + velocity t, velocity [m/s];
-    - keyframes: rows (t_k, c_k) [s, m], t_k strictly increasing; c(t) is piecewise linear
-      between them and holds the first position before t_0 and the last one after t_K.
+    - constant rates: velocity [m/s] and / or angular_velocity [rad/s] (2D: a number; 3D: a
+      world vector) about pivot [m] (default: the centre ``start``): c(t) = start + velocity t
+      without rotation;
+    - keyframes: rows (t_k, c_k[, orientation_k]) [s, m, deg (2D) or quaternion (3D)], t_k
+      strictly increasing; the centre is piecewise linear between them, the orientation slerped,
+      and both hold the first pose before t_0 and the last one after t_K.
     """
 
     shape: Shape
@@ -72,9 +77,15 @@ class MovingCollider:
     radius: float = 0.0
     velocity: tuple[float, ...] | None = None
     keyframes: tuple[tuple[float, ...], ...] | None = None
+    angular_velocity: float | tuple[float, ...] | None = None
+    pivot: tuple[float, ...] | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "shape", Shape(self.shape))
+
+    @property
+    def path(self) -> Path:
+        return Path(self.start, self.velocity, self.angular_velocity, self.pivot, self.keyframes)
 
     @property
     def dim(self) -> int:
@@ -82,60 +93,68 @@ class MovingCollider:
 
     @property
     def moves(self) -> bool:
-        if self.keyframes is not None:
-            pos = np.asarray(self.keyframes, float)[:, 1:]
-            return bool(np.any(pos != pos[0]))
-        return self.velocity is not None and any(c != 0 for c in self.velocity)
+        return self.path.moves
+
+    @property
+    def rotates(self) -> bool:
+        """Whether its orientation ever leaves the scene's axes (frames then hold collider_q)."""
+        return self.path.rotates
 
     def centre(self, t: float) -> np.ndarray:
         """Prescribed centre c(t) [m]."""
-        if self.keyframes is not None:
-            k = np.asarray(self.keyframes, float)
-            return np.array([np.interp(t, k[:, 0], k[:, 1 + a]) for a in range(self.dim)])
-        c = np.asarray(self.start, float)
-        if self.velocity is None:
-            return c
-        return c + np.asarray(self.velocity, float) * t
+        return self.path.centre(t)
+
+    def orientation(self, t: float):
+        """Prescribed orientation at t: angle [rad] (2D) or unit quaternion (w, x, y, z) (3D)."""
+        return self.path.orientation(t)
 
     def max_speed(self, t0: float, t1: float) -> float:
-        """Largest L1 speed |c'|_1 [m/s] on the path between t0 and t1."""
-        if self.keyframes is None:
-            return float(np.abs(self.velocity).sum()) if self.velocity is not None else 0.0
-        k = np.asarray(self.keyframes, float)
-        speed = 0.0
-        for a, b in zip(k[:-1], k[1:]):
-            if b[0] > t0 and a[0] < t1:
-                speed = max(speed, float(np.abs(b[1:] - a[1:]).sum() / (b[0] - a[0])))
-        return speed
+        """Largest L1 speed [m/s] of its points on the path between t0 and t1 (the centre's,
+        |c'|_1, when it does not turn)."""
+        return self.path.max_speed(t0, t1, self.extent())
 
     def extent(self) -> float:
         """Radius of a sphere bounding the collider [m]."""
         return self.radius if self.shape == Shape.SPHERE else float(np.linalg.norm(self.half))
 
+    def reach(self, t: float) -> np.ndarray:
+        """Half extents [m] of its axis-aligned bounding box at t (a turned box: |R| half)."""
+        if self.shape == Shape.SPHERE:
+            return np.full(self.dim, self.radius)
+        half = np.asarray(self.half, float)
+        if not self.rotates:
+            return half
+        return np.abs(rotation_matrix(self.orientation(t), self.dim)) @ half
+
     @property
     def lo(self) -> tuple[float, ...]:
         """Low corner of its bounding box at t = 0 [m]."""
-        half = self.radius if self.shape == Shape.SPHERE else np.asarray(self.half)
-        return tuple(self.centre(0.0) - half)
+        return tuple(self.centre(0.0) - self.reach(0.0))
 
     @property
     def hi(self) -> tuple[float, ...]:
         """High corner of its bounding box at t = 0 [m]."""
-        half = self.radius if self.shape == Shape.SPHERE else np.asarray(self.half)
-        return tuple(self.centre(0.0) + half)
+        return tuple(self.centre(0.0) + self.reach(0.0))
 
     def snapped(self, grid: Grid) -> BoxCollider:
         """Its bounding box at t = 0 (moving colliders are not snapped to the grid)."""
         return BoxCollider(self.lo, self.hi)
 
     def body(self, t: float, dt: float) -> RigidBody:
-        """The kinematic rigid body for the step [t, t + dt]: at c(t), with the step's mean
-        velocity (c(t + dt) - c(t)) / dt, so that integrating it over the step lands exactly on
-        the path; infinite mass (M^-1 = 0)."""
-        c0, c1 = self.centre(t), self.centre(t + dt)
-        v = (c1 - c0) / dt if dt > 0 else np.zeros(self.dim)
+        """The kinematic rigid body for the step [t, t + dt]: at its pose at t, with the step's
+        mean velocity (c(t + dt) - c(t)) / dt and (turning) the mean angular velocity, so that
+        the step lands on the path (a turning one exactly: ``kinematics.PathBody``); infinite
+        mass (M^-1 = 0)."""
         half = None if self.half is None else np.asarray(self.half, float)
-        return RigidBody(self.shape, np.inf, c0, v, radius=self.radius, half=half)
+        if not self.rotates:
+            c0, c1 = self.centre(t), self.centre(t + dt)
+            v = (c1 - c0) / dt if dt > 0 else np.zeros(self.dim)
+            return RigidBody(self.shape, np.inf, c0, v, radius=self.radius, half=half)
+        c0, o0, v, w, c1, o1 = self.path.step_motion(t, dt)
+        body = PathBody(self.shape, np.inf, c0, v, radius=self.radius, half=half,
+                        orientation=o0, omega=w)
+        body.end = (c1, o1)
+        return body
 
     def record(self) -> dict:
         """The collider's scene keys, for the run's effective scene record."""
@@ -148,6 +167,10 @@ class MovingCollider:
             rec["velocity"] = self.velocity
         if self.keyframes is not None:
             rec["keyframes"] = self.keyframes
+        if self.angular_velocity is not None:
+            rec["angular_velocity"] = self.angular_velocity
+        if self.pivot is not None:
+            rec["pivot"] = self.pivot
         return rec
 
 

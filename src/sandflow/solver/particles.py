@@ -22,7 +22,7 @@ def lattice_in_box(lo, hi, spacing: float) -> np.ndarray:
 def seed_box(lo, hi, cell_size, per_axis=2, jitter=0.25, rng=None) -> np.ndarray:
     spacing = cell_size / per_axis
     pts = lattice_in_box(np.asarray(lo, float), np.asarray(hi, float), spacing)
-    return _jitter(pts, spacing, jitter, rng)
+    return jitter_points(pts, spacing, jitter, rng)
 
 
 def seed_sphere(center, radius, cell_size, per_axis=2, jitter=0.25, rng=None) -> np.ndarray:
@@ -30,10 +30,12 @@ def seed_sphere(center, radius, cell_size, per_axis=2, jitter=0.25, rng=None) ->
     spacing = cell_size / per_axis
     pts = lattice_in_box(c - radius, c + radius, spacing)
     pts = pts[np.linalg.norm(pts - c, axis=1) <= radius]
-    return _jitter(pts, spacing, jitter, rng)
+    return jitter_points(pts, spacing, jitter, rng)
 
 
-def _jitter(pts, spacing, jitter, rng):
+def jitter_points(pts, spacing, jitter, rng):
+    """The lattice points pts moved by uniform offsets of up to +-jitter/2 of the spacing (the
+    same draws whichever shape they fill; rng: a NumPy Generator, default seed 0)."""
     if jitter > 0 and len(pts):
         rng = np.random.default_rng(0) if rng is None else rng
         pts = pts + rng.uniform(-0.5, 0.5, pts.shape) * jitter * spacing

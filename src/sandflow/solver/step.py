@@ -38,6 +38,7 @@ from .bodies import push_particles_out, resolve_wall_contact
 from .colliders import push_out, solid_cells
 from .config import Material, SolverSettings
 from .coupling import Coupling, NeutralCoupling, couple
+from .emitters import Seeding, emit
 from .grid import Grid, SolidMask, pad_axis, take
 from .operators import divergence
 from .region import Region, RegionCache
@@ -87,6 +88,8 @@ class Model:
     gravity: tuple[float, ...] | None = None
     colliders: tuple = ()       # static box colliders (``colliders.BoxCollider``), voxelised
     movers: tuple = ()          # kinematic colliders (``colliders.MovingCollider``)
+    emitters: tuple = ()        # sand sources (``emitters.Emitter``), in scene order
+    seeding: Seeding | None = None   # the lattice rule emitted grains follow (with emitters)
 
     def __post_init__(self):
         if self.gravity is None:
@@ -526,4 +529,23 @@ def step(model: Model, state: State, dt: float) -> StepStats:
     stats.times["transfer"] += time.perf_counter() - t0
     state.t += dt
     state.steps += 1
+    if model.emitters:
+        emit_sand(model, state)
     return stats
+
+
+def emit_sand(model: Model, state: State) -> int:
+    """The emitters' grains owed at the step's end (``emitters.emit``), kept out of the static
+    colliders and of the bodies (dynamic, and the moving colliders at state.t); returns how many
+    were added."""
+    boxes = [c.snapped(model.grid) for c in model.colliders]
+    bodies = state.bodies + model.kinematic_bodies(state.t, 0.0)
+
+    def blocked(p: np.ndarray) -> np.ndarray:
+        out = np.zeros(len(p), bool)
+        for solid in boxes + bodies:
+            out |= solid.signed_distance(p) < 0
+        return out
+    if state.emitted is None:
+        state.emitted = np.zeros(len(model.emitters), np.int64)
+    return emit(model.emitters, model.seeding, state, state.t, blocked)
