@@ -485,7 +485,7 @@ def _parse_collider(i, item, size, end):
             if any(c <= 0 for c in full):
                 raise SceneError(f"{table} size = {list(full)}: every component must be > 0")
             half = tuple(c / 2 for c in full)
-            start = (keyframes[0][1:] if keyframes is not None
+            start = (keyframes[0][1:1 + dim] if keyframes is not None
                      else _vector(table, "center", item["center"], dim))
             if keyframes is None and (velocity is None or not any(velocity)) and not turns:
                 return BoxCollider(tuple(c - h for c, h in zip(start, half)),
@@ -496,7 +496,7 @@ def _parse_collider(i, item, size, end):
             if k not in item:
                 raise SceneError(f"missing key {table} {k}")
         radius = float(_number(table, "radius", item["radius"], low=0, low_open=True))
-        start = (keyframes[0][1:] if keyframes is not None
+        start = (keyframes[0][1:1 + dim] if keyframes is not None
                  else _vector(table, "center", item["center"], dim))
     col = MovingCollider(shape, tuple(start), half=half, radius=radius, velocity=velocity,
                          keyframes=keyframes, angular_velocity=spin, pivot=pivot)

@@ -171,3 +171,121 @@ def test_a_deeply_nested_override_is_a_scene_error(tmp_path, capsys):
                  "--set", f"material.alpha={deep}"]) == 2
     err = capsys.readouterr().err
     assert "nested too deeply" in err and len(err.strip().splitlines()) == 1
+
+
+# issue 17: turning colliders and emitters
+BASE_MOTION = {
+    "domain": {"size": [0.4, 0.2], "cell_size": 0.02},
+    "time": {"end": 0.05},
+    "sand": [{"shape": "box", "min": [0.0, 0.0], "max": [0.1, 0.06]}],
+    "collider": [{"shape": "box", "center": [0.2, 0.1], "size": [0.1, 0.02],
+                  "angular_velocity": 2.0, "pivot": [0.18, 0.1], "velocity": [0.1, 0.0]},
+                 {"shape": "sphere", "radius": 0.02,
+                  "keyframes": [[0.0, 0.32, 0.1, 0.0], [0.05, 0.33, 0.1, 30.0]]}],
+    "emitter": [{"shape": "box", "min": [0.02, 0.14], "max": [0.08, 0.18], "rate": 0.01,
+                 "velocity": [0.0, -0.5], "start": 0.0, "stop": 0.04}],
+}
+BASE_MOTION_3D = {
+    "domain": {"size": [0.2, 0.2, 0.2], "cell_size": 0.04},
+    "time": {"end": 0.05},
+    "collider": [{"shape": "box", "size": [0.08, 0.04, 0.04],
+                  "keyframes": [[0.0, 0.1, 0.1, 0.1, 1.0, 0.0, 0.0, 0.0],
+                                [0.05, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0, 1.0]]}],
+    "emitter": [{"shape": "sphere", "center": [0.1, 0.1, 0.14], "radius": 0.04, "rate": 0.01}],
+}
+
+
+@pytest.mark.parametrize("where, value, key", [
+    (("collider", 0, "spin"), 1.0, "spin"),                              # unknown key
+    (("collider", 0, "angular_velocity"), [1.0, 2.0], "angular_velocity"),  # 2D: a number
+    (("collider", 0, "pivot"), [0.1], "pivot"),                          # wrong length
+    (("collider", 1, "keyframes"), [[0.0, 0.3, 0.1, 0.0], [0.0, 0.3, 0.1, 5.0]], "keyframes"),
+    (("collider", 1, "keyframes"), [[0.0, 0.3, 0.1], [0.1, 0.3, 0.1, 5.0]], "keyframes"),
+    (("collider", 1, "angular_velocity"), 1.0, "angular_velocity"),      # with keyframes
+    (("collider", 1, "velocity"), [1.0, 0.0], "velocity"),               # with keyframes
+    (("collider", 0, "angular_velocity"), math.inf, "angular_velocity"),
+    (("emitter", 0, "rate"), -1.0, "rate"),
+    (("emitter", 0, "stop"), -0.01, "stop"),
+    (("emitter", 0, "max"), [0.08, 0.25], "max"),                        # outside the domain
+    (("emitter", 0, "min"), [0.02, 0.14, 0.0], "min"),
+    (("emitter", 0, "rte"), 0.01, "rte"),
+    (("emitter", 0, "shape"), "cone", "shape"),
+])
+def test_bad_motion_and_emitter_keys_are_one_line_scene_errors(where, value, key):
+    data = copy.deepcopy(BASE_MOTION)
+    _get(data, where[:-1])[where[-1]] = value
+    with pytest.raises(SceneError) as err:
+        parse_scene(data)
+    msg = str(err.value)
+    assert key in msg and "\n" not in msg, msg
+
+
+def test_a_pivot_needs_angular_velocity_and_rates_and_window_are_checked():
+    data = copy.deepcopy(BASE_MOTION)
+    del data["collider"][0]["angular_velocity"]
+    with pytest.raises(SceneError, match="pivot"):
+        parse_scene(data)
+    data = copy.deepcopy(BASE_MOTION)         # swept out of the domain about a low pivot
+    data["collider"][0].update(angular_velocity=40.0, pivot=[0.2, 0.04])
+    with pytest.raises(SceneError, match="angular_velocity: at t = .* leaves the domain"):
+        parse_scene(data)
+    data["collider"][0].update(angular_velocity=40.0, pivot=[0.2, 0.1])
+    parse_scene(data)
+    data = copy.deepcopy(BASE_MOTION)
+    del data["emitter"][0]["rate"]
+    with pytest.raises(SceneError, match="rate"):
+        parse_scene(data)
+
+
+@pytest.mark.parametrize("q, why", [([0.0, 0.0, 0.0, 0.0], "norm 0"), ([1.0, 0.0, 0.1, 0.0], "norm"),
+                                    ([1.0, 0.0, 0.0], "row")])
+def test_bad_keyframe_quaternions_are_scene_errors(q, why):
+    data = copy.deepcopy(BASE_MOTION_3D)
+    data["collider"][0]["keyframes"][1] = [0.05, 0.1, 0.1, 0.1] + q
+    with pytest.raises(SceneError, match="keyframes") as err:
+        parse_scene(data)
+    assert why in str(err.value)
+
+
+def test_a_bad_emitter_exits_2_with_one_line(tmp_path, capsys):
+    path = tmp_path / "scene.toml"
+    path.write_text('[domain]\nsize = [0.4, 0.2]\ncell_size = 0.02\n[time]\nend = 0.1\n'
+                    '[[emitter]]\nshape = "box"\nmin = [0.1, 0.1]\nmax = [0.2, 0.3]\nrate = 0.1\n')
+    assert main(["run", str(path), "--out", str(tmp_path / "run"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "[[emitter]] #1" in err and "domain" in err and len(err.strip().splitlines()) == 1
+
+
+@st.composite
+def mutated_motion_scenes(draw):
+    data = copy.deepcopy(draw(st.sampled_from([BASE_MOTION, BASE_MOTION_3D])))
+    for _ in range(draw(st.integers(1, 3))):
+        paths = [p for p in _paths(data) if p[0] in ("collider", "emitter")]
+        if not paths:
+            break
+        path = draw(st.sampled_from(paths))
+        parent, key = _get(data, path[:-1]), path[-1]
+        op = draw(st.sampled_from(["replace", "delete", "scale"]))
+        if op == "replace":
+            parent[key] = draw(VALUES)
+        elif op == "delete":
+            del parent[key]
+        elif isinstance(parent[key], (int, float)) and not isinstance(parent[key], bool):
+            parent[key] = parent[key] * draw(st.sampled_from([-1, 0, 1e-12, 10, 1e6, 1e300]))
+    return data
+
+
+@settings(max_examples=20, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(mutated_motion_scenes())
+def test_a_mutated_motion_or_emitter_scene_is_run_or_refused(data):
+    try:
+        scene = parse_scene(data)
+        _run_if_small(scene)
+    except (SceneError, SimulationError):
+        pass
+
+
+def test_the_motion_base_scenes_are_valid_and_run():
+    for base in (BASE_MOTION, BASE_MOTION_3D):
+        _run_if_small(parse_scene(copy.deepcopy(base)))
