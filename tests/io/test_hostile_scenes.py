@@ -119,6 +119,11 @@ def _run_if_small(scene):
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(mutated_scenes())
 def test_a_mutated_scene_is_run_or_refused_with_a_scene_error(data):
+    _run_or_refuse(data)
+
+
+def _run_or_refuse(data):
+    """Parse and (when small) step a scene; a SceneError or SimulationError is a refusal."""
     try:
         scene = parse_scene(data)
         _run_if_small(scene)
@@ -127,7 +132,7 @@ def test_a_mutated_scene_is_run_or_refused_with_a_scene_error(data):
 
 
 def test_the_base_scenes_are_valid_and_run():
-    for base in (BASE_2D, BASE_3D):
+    for base in (BASE_2D, BASE_3D, BASE_MOTION, BASE_MOTION_3D):
         _run_if_small(parse_scene(copy.deepcopy(base)))
 
 
@@ -279,13 +284,4 @@ def mutated_motion_scenes(draw):
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(mutated_motion_scenes())
 def test_a_mutated_motion_or_emitter_scene_is_run_or_refused(data):
-    try:
-        scene = parse_scene(data)
-        _run_if_small(scene)
-    except (SceneError, SimulationError):
-        pass
-
-
-def test_the_motion_base_scenes_are_valid_and_run():
-    for base in (BASE_MOTION, BASE_MOTION_3D):
-        _run_if_small(parse_scene(copy.deepcopy(base)))
+    _run_or_refuse(data)
