@@ -78,3 +78,24 @@ def test_grains_are_pushed_out_of_a_turned_box_and_take_its_velocity():
     n = body.normal(x[:1])[0]
     w_r = 3.0 * np.array([-(x[0, 1] - 0.5), x[0, 0] - 0.5])
     assert np.dot(v[0] - w_r, n) == pytest.approx(0.0, abs=1e-12) and np.dot(w_r, n) != 0
+
+
+def test_a_turning_box_is_drawn_at_its_frame_pose():
+    """Renders and previews take a turning box collider as an oriented body at the frame's
+    collider_x / collider_q, and leave it out of the axis-aligned collider boxes."""
+    from sandflow.io.run_record import frame_bodies, frame_colliders
+    from sandflow.scene import parse_scene
+    scene = parse_scene({
+        "domain": {"size": [0.4, 0.4], "cell_size": 0.02}, "time": {"end": 0.1},
+        "sand": [{"shape": "box", "min": [0.0, 0.0], "max": [0.1, 0.1]}],
+        "collider": [{"shape": "box", "min": [0.3, 0.0], "max": [0.34, 0.04]},
+                     {"shape": "box", "center": [0.2, 0.2], "size": [0.2, 0.02],
+                      "angular_velocity": 1.0}]})
+    frame = {"collider_x": np.array([[0.32, 0.02], [0.21, 0.2]]),
+             "collider_q": np.array([0.0, 0.7])}
+    (body,) = frame_bodies(scene, frame)
+    assert body.shape == Shape.BOX and body.orientation == 0.7
+    assert np.array_equal(body.x, [0.21, 0.2]) and np.allclose(body.half, [0.1, 0.01])
+    boxes = [(np.array([0.3, 0.0]), np.array([0.34, 0.04]))]
+    (moved,) = frame_colliders(scene, boxes, frame)
+    assert np.allclose(moved[0], [0.3, 0.0]) and np.allclose(moved[1], [0.34, 0.04])

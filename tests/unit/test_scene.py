@@ -445,4 +445,9 @@ def test_every_shipped_scene_builds(path):
     and validation/scenes/uehara2003_impact_3d.toml stopped parsing when the 3D friction_angle
     limit arrived)."""
     model, state = build(load_scene(path))
-    assert state.count > 0
+    assert state.count > 0 or model.emitters         # a pour may start with no sand
+    if model.emitters:
+        assert all(len(e.sites(model.seeding.spacing)) for e in model.emitters)
+    if path.parent == ROOT / "scenes":                # the comment header: what, how, how long
+        head = path.read_text().split("\n[", 1)[0]
+        assert head.startswith("# ") and "Run: sandflow run" in head

@@ -98,7 +98,8 @@ def preview(run_dir: str | Path, out_path: str | Path | None = None, frames: int
         size = np.asarray(drawing[0].size, float)[[0, -1]]
         lo, hi = np.maximum(lo, 0.0), np.minimum(hi, size)
     fig, axes = plt.subplots(1, len(data), figsize=(4 * len(data), 3.2), squeeze=False)
-    vmax = max(float(np.linalg.norm(d["v"], axis=1).max()) for d in data) or 1.0
+    vmax = max((float(np.linalg.norm(d["v"], axis=1).max()) for d in data if len(d["v"])),
+               default=0.0) or 1.0      # frames of a run with emitters may hold no particle
     for ax, d, ps in zip(axes[0], data, polys):
         speed = np.linalg.norm(d["v"], axis=1)
         ax.scatter(d["x"][:, 0], d["x"][:, ax_h], c=speed, s=0.5, cmap="viridis", vmin=0, vmax=vmax,
