@@ -384,7 +384,7 @@ def _keyframes(table, value, dim):
                              f"domain is {dim}D)")
         rows.append(_vector(table, "keyframes", row))
     if len({len(r) for r in rows}) > 1:
-        raise SceneError(f"{table} keyframes: rows of {len(rows[0])} and {len(rows[-1])} numbers;"
+        raise SceneError(f"{table} keyframes: rows of {sorted({len(r) for r in rows})} numbers;"
                          f" give the orientation in every row or in none")
     if dim == 3 and len(rows[0]) == lengths[1]:
         for row in rows:

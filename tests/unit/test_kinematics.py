@@ -99,3 +99,14 @@ def test_a_turning_box_is_drawn_at_its_frame_pose():
     boxes = [(np.array([0.3, 0.0]), np.array([0.34, 0.04]))]
     (moved,) = frame_colliders(scene, boxes, frame)
     assert np.allclose(moved[0], [0.3, 0.0]) and np.allclose(moved[1], [0.34, 0.04])
+
+
+def test_constant_spin_in_3d_about_a_pivot():
+    w = np.array([0.0, 0.0, 1.5])
+    path = Path((0.6, 0.5, 0.3), angular_velocity=tuple(w), pivot=(0.5, 0.5, 0.3))
+    for t in (0.2, 1.0):
+        assert np.allclose(rotvec_from_quat(path.orientation(t)), w * t, atol=1e-14)
+        assert np.allclose(path.centre(t), [0.5 + 0.1 * np.cos(1.5 * t), 0.5 + 0.1 * np.sin(1.5 * t),
+                                            0.3], atol=1e-15)
+    c0, o0, v, omega, c1, o1 = path.step_motion(0.2, 0.01)
+    assert np.allclose(omega, w, atol=1e-12) and np.allclose(c0 + 0.01 * v, c1, atol=1e-16)
