@@ -607,7 +607,7 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
     def write_frame_files(k: int, fstats: FrameStats | None, frame_wall: float) -> None:
         arrays = _frame_arrays(state, scene)
         write_frame(out, k, **arrays)
-        write_exports(out, k, formats, state.t, arrays["x"], arrays["v"])
+        write_exports(out, k, formats, state.t, arrays["x"], arrays["v"], arrays["id"])
         if "vtk" in formats:
             write_pvd(out, [(i, times[i]) for i in range(k + 1)])
         rec = (fstats or FrameStats()).record(k, state, frame_wall, wall_total())

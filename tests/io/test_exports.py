@@ -72,6 +72,9 @@ def test_vtp_round_trip_through_vtk(run_dir):
         assert poly.GetNumberOfVerts() == len(d["x"])
         assert np.array_equal(pts, padded(d["x"]))
         assert np.array_equal(vel, padded(d["v"]))
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+        ids = vtk_to_numpy(poly.GetPointData().GetArray("id"))       # issue 17
+        assert np.array_equal(ids, d["id"])
 
 
 def test_pvd_lists_frames_with_their_times(run_dir):

@@ -41,13 +41,20 @@ def ply_bytes(x: np.ndarray, v: np.ndarray, comment: str = "") -> bytes:
     return ("\n".join(lines) + "\n").encode("ascii") + rec.tobytes()
 
 
-def vtp_bytes(x: np.ndarray, v: np.ndarray, t: float | None = None) -> bytes:
+def vtp_bytes(x: np.ndarray, v: np.ndarray, t: float | None = None,
+              ids: np.ndarray | None = None) -> bytes:
     """VTK XML PolyData, one vertex cell per particle, raw binary appended data (UInt64
-    headers, little endian). Point data: ``velocity`` (3 components) and ``speed``."""
+    headers, little endian). Point data: ``velocity`` (3 components) and ``speed``, and with
+    ``ids`` the particle ids ``id`` (Int64)."""
     n = len(x)
     px, pv = _xyz(x), _xyz(v)
     speed = np.linalg.norm(pv.astype(np.float64), axis=1).astype("<f4")
     blocks = [px, pv, speed, np.arange(n, dtype="<i8"), np.arange(1, n + 1, dtype="<i8")]
+    id_array = ""
+    if ids is not None:
+        blocks.append(np.asarray(ids, dtype="<i8"))
+        id_array = ('<DataArray type="Int64" Name="id" format="appended" '
+                    f'offset="{sum(8 + b.nbytes for b in blocks[:-1])}"/>\n')
     offsets, pos = [], 0
     for b in blocks:
         offsets.append(pos)
@@ -66,7 +73,7 @@ def vtp_bytes(x: np.ndarray, v: np.ndarray, t: float | None = None) -> bytes:
         f'<DataArray type="Float32" Name="velocity" NumberOfComponents="3" format="appended" '
         f'offset="{offsets[1]}"/>\n'
         f'<DataArray type="Float32" Name="speed" format="appended" offset="{offsets[2]}"/>\n'
-        '</PointData>\n'
+        f'{id_array}</PointData>\n'
         '<Points>\n'
         f'<DataArray type="Float32" Name="Points" NumberOfComponents="3" format="appended" '
         f'offset="{offsets[0]}"/>\n'
@@ -92,8 +99,10 @@ def pvd_bytes(entries) -> bytes:
             f'<Collection>\n{rows}</Collection>\n</VTKFile>\n').encode("ascii")
 
 
-def write_exports(out_dir: Path, index: int, formats, t: float, x, v) -> list[Path]:
-    """Write frame ``index`` in the non-npz ``formats`` ("ply", "vtk"). Returns the paths."""
+def write_exports(out_dir: Path, index: int, formats, t: float, x, v,
+                  ids=None) -> list[Path]:
+    """Write frame ``index`` in the non-npz ``formats`` ("ply", "vtk"; ``ids``, the particle
+    ids, go into the .vtp's point data). Returns the paths."""
     written = []
     if "ply" in formats:
         path = ply_path(out_dir, index)
@@ -103,7 +112,7 @@ def write_exports(out_dir: Path, index: int, formats, t: float, x, v) -> list[Pa
     if "vtk" in formats:
         path = vtp_path(out_dir, index)
         path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_bytes(path, vtp_bytes(x, v, t))
+        atomic_write_bytes(path, vtp_bytes(x, v, t, ids))
         written.append(path)
     return written
 
@@ -124,7 +133,8 @@ def export_run(run_dir: Path, formats) -> list[Path]:
     for k, path in frames:
         d = read_frame(path)
         times.append((k, float(d["t"])))
-        written += write_exports(run_dir, k, formats, float(d["t"]), d["x"], d["v"])
+        written += write_exports(run_dir, k, formats, float(d["t"]), d["x"], d["v"],
+                                 d.get("id"))
     if "vtk" in formats:
         written.append(write_pvd(run_dir, times))
     return written
