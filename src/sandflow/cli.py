@@ -3,7 +3,7 @@
     sandflow run SCENE.toml --out DIR [--set KEY=VALUE ...] [--resume] [--quiet] [--force]
     sandflow render DIR [--color speed|height|vx|vy|vz|sand] [--size WxH] [--every N] [--no-movie]
                         [--set output.KEY=VALUE ...]
-    sandflow export DIR --format ply --format vtk
+    sandflow export DIR --format ply --format vtk --format usd
     sandflow preview DIR
 
 Exit status: 0 success, 2 bad scene, arguments or run folder (one line on stderr naming the
@@ -67,7 +67,9 @@ def _parser() -> argparse.ArgumentParser:
     p_export = sub.add_parser("export", help="write PLY / VTK files for an existing run's frames")
     p_export.add_argument("dir", type=Path)
     p_export.add_argument("--format", dest="formats", action="append", required=True,
-                          choices=["ply", "vtk"], help="ply or vtk (repeatable)")
+                          choices=["ply", "vtk", "usd"],
+                          help="ply, vtk or usd (repeatable; usd needs usd-core: "
+                               "pip install sandflow[usd])")
 
     p_prev = sub.add_parser("preview", help=f"write DIR/{PREVIEW_NAME} from a run's frames")
     p_prev.add_argument("dir", type=Path)

@@ -452,8 +452,9 @@ def _parse_collider(i, item, size, end):
 
 # ---------------------------------------------------------------------------- [output]
 
-FORMATS = ("npz", "ply", "vtk")
-"""Frame formats of ``[output] formats``: npz (always written: the contract), ply, vtk (.vtp)."""
+FORMATS = ("npz", "ply", "vtk", "usd")
+"""Frame formats of ``[output] formats``: npz (always written: the contract), ply, vtk (.vtp),
+usd (one stage for the run, sand.usdc; needs usd-core)."""
 COLORS = ("speed", "height", "vx", "vy", "vz", "sand")
 """Particle colourings of ``[output] color`` and ``sandflow render --color``."""
 

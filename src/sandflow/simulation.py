@@ -32,8 +32,10 @@ from .solver.particles import particle_mass, seed_box, seed_sphere
 # the names live in run_folder; LOG_NAME and SUMMARY_NAME stay importable from here
 from .io.folder import (CHECKPOINT_NAME, FRAME_SUFFIX, FRAMES_DIR, IMAGE_SUFFIX, LOG_NAME,
                          MOVIE_NAME, PLY_DIR, PLY_SUFFIX, PREVIEW_NAME, PVD_NAME, RENDER_DIR,
-                         RUN_MARKERS, SUMMARY_NAME, TMP_PATTERN, VTK_DIR, VTP_SUFFIX)
+                         RUN_MARKERS, SUMMARY_NAME, TMP_PATTERN, USD_NAME, USD_TMP_NAME, VTK_DIR,
+                         VTP_SUFFIX)
 from .io.lock import FolderInUse, RunFolderLock
+from .io.usd import load_pxr, write_usd_run
 from .scene import Scene, SceneError
 from .solver.step import Model, State, StepStats, step, time_step
 
@@ -335,7 +337,8 @@ def _clear_outputs(out: Path) -> None:
                          (VTK_DIR, TMP_PATTERN)):
         for p in (out / sub).glob(pattern):
             p.unlink()
-    for name in (PVD_NAME, LOG_NAME, CHECKPOINT_NAME, SUMMARY_NAME, MOVIE_NAME, PREVIEW_NAME):
+    for name in (PVD_NAME, LOG_NAME, CHECKPOINT_NAME, SUMMARY_NAME, MOVIE_NAME, PREVIEW_NAME,
+                 USD_NAME, USD_TMP_NAME):
         (out / name).unlink(missing_ok=True)
 
 
@@ -408,6 +411,7 @@ def estimate_resources(scene: Scene) -> Resources:
     per_frame = 2 * d * 4 + 8                     # npz: float32 x and v, and zip overhead
     formats = set(scene.output.formats)
     per_frame += (2 * d * 4 + 4) * ("ply" in formats) + (2 * d * 4 + 12) * ("vtk" in formats)
+    per_frame += (2 * 3 * 4 + 4 + 8) * ("usd" in formats)
     disk = frames * particles * per_frame + (2 * d + 1) * 8 * particles + 8 * 10 * cells
     return Resources(cells=int(cells), particles=particles, frames=frames, memory=int(memory),
                      disk=int(disk))
@@ -477,6 +481,8 @@ def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume:
     the frames so far are kept), WriteError (a file could not be written; likewise, and
     resumable) and KeyboardInterrupt (Interrupted at a step's end, or a hard interrupt)."""
     out = Path(out_dir)
+    if "usd" in scene.output.formats:
+        load_pxr()                  # usd-core missing: UsdUnavailable (a SceneError) up front
     if not force:
         check_resources(scene, out)
     if not resume:
@@ -646,6 +652,11 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
                 last_frame = k - 1
                 raise WriteError(_write_failure(exc, out, k - 1)) from None
             bar.on_frame(k, state.t)
+        if "usd" in formats:        # one stage for the run: written once, from the frames
+            try:
+                write_usd_run(out, scene)
+            except OSError as exc:
+                raise WriteError(_write_failure(exc, out, last_frame)) from None
         status = "ok"
     except SimulationError as exc:
         status, error = "failed", str(exc)

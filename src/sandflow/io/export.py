@@ -117,9 +117,16 @@ def write_pvd(out_dir: Path, frames) -> Path:
 
 
 def export_run(run_dir: Path, formats) -> list[Path]:
-    """Write ply / vtk files (and the .pvd) for every npz frame of an existing run."""
+    """Write ply / vtk files (and the .pvd) for every npz frame of an existing run, and with
+    "usd" its stage (DIR/sand.usdc; the scene from the run's summary)."""
     from .frames import list_frames, read_frame
     frames = list_frames(run_dir)
+    scene = None
+    if "usd" in formats:
+        from .run_record import run_scene
+        from .usd import load_pxr, write_usd_run
+        load_pxr()
+        scene, _ = run_scene(run_dir)
     written, times = [], []
     for k, path in frames:
         d = read_frame(path)
@@ -127,4 +134,6 @@ def export_run(run_dir: Path, formats) -> list[Path]:
         written += write_exports(run_dir, k, formats, float(d["t"]), d["x"], d["v"])
     if "vtk" in formats:
         written.append(write_pvd(run_dir, times))
+    if "usd" in formats:
+        written.append(write_usd_run(run_dir, scene))
     return written

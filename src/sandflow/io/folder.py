@@ -27,6 +27,12 @@ VTP_SUFFIX = ".vtp"
 """Suffix of a PolyData file in DIR/vtk/."""
 PVD_NAME = "sand.pvd"
 """DIR/sand.pvd: the ParaView series listing the .vtp files with their times."""
+USD_NAME = "sand.usdc"
+"""DIR/sand.usdc: the run as one USD stage, time-sampled per frame (``[output] formats`` with
+"usd"; written when the run ends, and by ``sandflow export DIR --format usd``)."""
+USD_TMP_NAME = ".sand.tmp.usdc"
+"""DIR/.sand.tmp.usdc: the stage while usd-core writes it (it picks the file format by the
+suffix; renamed to USD_NAME when done)."""
 LOG_NAME = "log.jsonl"
 """DIR/log.jsonl: one JSON line per frame."""
 CHECKPOINT_NAME = "checkpoint.npz"
