@@ -190,8 +190,14 @@ def _render(args) -> int:
 def _export(args) -> int:
     from .io.export import export_run
     from .io.frames import RunError
+    from .io.run_record import run_scene
+    from .simulation import grain_sources
     try:
-        paths = export_run(args.dir, args.formats)
+        try:
+            sources = grain_sources(run_scene(args.dir)[0])
+        except RunError:
+            sources = None                  # no readable summary: the frames' own attributes
+        paths = export_run(args.dir, args.formats, sources)
     except RunError as exc:
         _err(exc)
         return 2

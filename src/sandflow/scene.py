@@ -455,6 +455,10 @@ def _parse_collider(i, item, size, end):
 FORMATS = ("npz", "ply", "vtk", "usd")
 """Frame formats of ``[output] formats``: npz (always written: the contract), ply, vtk (.vtp),
 usd (one stage for the run, sand.usdc; needs usd-core)."""
+GRAIN_FIELDS = ("radius", "source", "pressure", "phi", "stress", "yield_ratio")
+"""Per-grain arrays of ``[output] fields``, added to the npz frames (and to every export):
+radius [m], source ([[sand]] index), and the grid's pressure [Pa], phi [-], deviatoric stress
+(N, d, d) [Pa] and yield ratio |s| / (mu p) [-] at the grains (``solver.fields``)."""
 COLORS = ("speed", "height", "vx", "vy", "vz", "sand")
 """Particle colourings of ``[output] color`` and ``sandflow render --color``."""
 
@@ -468,26 +472,42 @@ class OutputOptions:
     resolution: (width, height) of rendered images [pixels], or None for the default.
     camera: 3D only: {"position": (x, y, z), "target": (x, y, z), "fov": degrees} or None for
         the default view.
+    fields: per-grain arrays (GRAIN_FIELDS) added to the frames, in GRAIN_FIELDS order.
+    grid: write the grid's cell fields (pressure, phi, velocity, stress) as VTK ImageData.
     """
 
     formats: tuple[str, ...] = ("npz",)
     color: str = "speed"
     resolution: tuple[int, int] | None = None
     camera: dict | None = None
+    fields: tuple[str, ...] = ()
+    grid: bool = False
+
+
+def _choices(key: str, value, allowed, what: str) -> list:
+    """[output] ``key``: a list of strings from ``allowed`` (``what``: "format", "field")."""
+    if not isinstance(value, list) or not all(isinstance(f, str) for f in value):
+        raise SceneError(f"[output] {key} = {value!r}: must be a list of strings from "
+                         f"{list(allowed)}")
+    for f in value:
+        if f not in allowed:
+            raise SceneError(f"[output] {key} = {value!r}: unknown {what} {f!r}; allowed: "
+                             f"{', '.join(allowed)}")
+    return value
 
 
 def parse_output(out: dict, dim: int) -> OutputOptions:
-    _check_keys("output", out, {"formats", "color", "resolution", "camera"})
+    _check_keys("output", out, {"formats", "color", "resolution", "camera", "fields", "grid"})
     opts = OutputOptions()
+    if "grid" in out:
+        if not isinstance(out["grid"], bool):
+            raise SceneError(f"[output] grid = {out['grid']!r}: must be true or false")
+        opts.grid = out["grid"]
+    if "fields" in out:
+        value = _choices("fields", out["fields"], GRAIN_FIELDS, "field")
+        opts.fields = tuple(f for f in GRAIN_FIELDS if f in value)
     if "formats" in out:
-        value = out["formats"]
-        if not isinstance(value, list) or not all(isinstance(f, str) for f in value):
-            raise SceneError(f"[output] formats = {value!r}: must be a list of strings from "
-                             f"{list(FORMATS)}")
-        for f in value:
-            if f not in FORMATS:
-                raise SceneError(f"[output] formats = {value!r}: unknown format {f!r}; allowed: "
-                                 f"{', '.join(FORMATS)}")
+        value = _choices("formats", out["formats"], FORMATS, "format")
         opts.formats = tuple(f for f in FORMATS if f == "npz" or f in value)
     if "color" in out:
         value = out["color"]

@@ -25,7 +25,7 @@ from . import __version__
 from .io.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .solver.bodies import Shape
 from .solver.colliders import BoxCollider, MovingCollider
-from .io.export import write_exports, write_pvd
+from .io.export import write_exports, write_grid, write_pvd
 from .solver.grid import Grid
 from .io.frames import atomic_write_bytes, write_frame, write_json
 from .solver.particles import particle_mass, seed_box, seed_sphere
@@ -33,11 +33,13 @@ from .solver.particles import particle_mass, seed_box, seed_sphere
 from .io.folder import (CHECKPOINT_NAME, FRAME_SUFFIX, FRAMES_DIR, IMAGE_SUFFIX, LOG_NAME,
                          MOVIE_NAME, PLY_DIR, PLY_SUFFIX, PREVIEW_NAME, PVD_NAME, RENDER_DIR,
                          RUN_MARKERS, SUMMARY_NAME, TMP_PATTERN, USD_NAME, USD_TMP_NAME, VTK_DIR,
-                         VTP_SUFFIX)
+                         VTP_SUFFIX, GRID_DIR, GRID_PVD_NAME, VTI_SUFFIX)
 from .io.lock import FolderInUse, RunFolderLock
 from .io.usd import load_pxr, write_usd_run
 from .scene import Scene, SceneError
 from .solver.step import Model, State, StepStats, step, time_step
+from .solver.fields import cell_fields, grain_fields
+from .io.grains import FIELDS as GRID_FIELDS, grain_attributes, grain_radius
 
 
 def build(scene: Scene) -> tuple[Model, State]:
@@ -48,32 +50,53 @@ def build(scene: Scene) -> tuple[Model, State]:
     movers = tuple(c for c in scene.colliders if isinstance(c, MovingCollider))
     model = Model(grid=grid, material=scene.material, settings=scene.settings,
                   gravity=scene.gravity, colliders=static, movers=movers)
+    x, v, _ = seed_grains(scene, grid, model.colliders, model.kinematic_bodies(0.0, 0.0))
+    bodies = [b.copy() for b in scene.bodies]
+    m = np.full(len(x), particle_mass(scene.material.density, h, grid.dim, scene.per_cell))
+    return model, State(x=np.ascontiguousarray(x), v=np.ascontiguousarray(v), m=m, bodies=bodies)
+
+
+def grain_sources(scene: Scene) -> np.ndarray:
+    """(N,) the index of the [[sand]] entry (scene order, from 0) that made each particle of
+    ``build(scene)``'s state, in its particle order (which every frame keeps)."""
+    h = scene.cell_size
+    grid = Grid(tuple(round(c / h) for c in scene.size), h)
+    static = tuple(c for c in scene.colliders if isinstance(c, BoxCollider))
+    movers = [c.body(0.0, 0.0) for c in scene.colliders if isinstance(c, MovingCollider)]
+    return seed_grains(scene, grid, static, movers)[2]
+
+
+def seed_grains(scene: Scene, grid: Grid, colliders, kinematic) -> tuple:
+    """The seeded particles of the scene's [[sand]] blocks, less those inside the static
+    ``colliders``, the bodies and the ``kinematic`` bodies (moving colliders at t = 0):
+    positions, velocities and the index of the block each came from."""
+    h = scene.cell_size
     rng = np.random.default_rng(scene.seed)
-    xs, vs = [], []
-    for block in scene.sand:
+    xs, vs, src = [], [], []
+    for i, block in enumerate(scene.sand):
         if block["shape"] == Shape.BOX:
             pts = seed_box(block["min"], block["max"], h, scene.per_cell, scene.jitter, rng)
         else:
             pts = seed_sphere(block["center"], block["radius"], h, scene.per_cell, scene.jitter, rng)
         xs.append(pts)
         vs.append(np.broadcast_to(np.asarray(block["velocity"]), pts.shape))
+        src.append(np.full(len(pts), i, np.int32))
     x = np.concatenate(xs)
     v = np.concatenate(vs).astype(float)
+    source = np.concatenate(src)
     # drop particles seeded inside colliders
     keep = np.ones(len(x), bool)
-    for col in model.colliders:
+    for col in colliders:
         keep &= col.snapped(grid).signed_distance(x) >= 0
-    x, v = x[keep], v[keep]
+    x, v, source = x[keep], v[keep], source[keep]
     if len(x) == 0:
         raise SceneError("[[sand]]: the sand blocks contain no particles at this cell_size")
-    bodies = [b.copy() for b in scene.bodies]
-    for body in bodies + model.kinematic_bodies(0.0, 0.0):   # nor inside a body
+    for body in list(scene.bodies) + list(kinematic):   # nor inside a body
         keep = body.signed_distance(x) >= 0
-        x, v = x[keep], v[keep]
+        x, v, source = x[keep], v[keep], source[keep]
     if len(x) == 0:
         raise SceneError("[[sand]]: the sand blocks contain no particles outside the bodies")
-    m = np.full(len(x), particle_mass(scene.material.density, h, grid.dim, scene.per_cell))
-    return model, State(x=np.ascontiguousarray(x), v=np.ascontiguousarray(v), m=m, bodies=bodies)
+    return x, v, source
 
 
 class SimulationError(RuntimeError):
@@ -107,9 +130,20 @@ class Interrupted(KeyboardInterrupt):
         self.t, self.steps = t, steps
 
 
-def _frame_arrays(state: State, scene: Scene | None = None) -> dict:
+def _frame_arrays(state: State, scene: Scene | None = None, model: Model | None = None,
+                  sources: np.ndarray | None = None, cells: dict | None = None) -> dict:
     out = {"t": np.float64(state.t), "x": state.x.astype(np.float32),
            "v": state.v.astype(np.float32)}
+    fields = scene.output.fields if scene is not None else ()
+    if "radius" in fields:
+        out["radius"] = np.full(state.count, grain_radius(scene.cell_size, scene.per_cell),
+                                np.float32)
+    if "source" in fields and sources is not None:
+        out["source"] = np.asarray(sources, np.int32)
+    grid_names = [f for f in fields if f in GRID_FIELDS]
+    if grid_names and model is not None:
+        for name, arr in grain_fields(model, state, grid_names, cells).items():
+            out[name] = arr.astype(np.float32)
     if scene is not None and any(c.moves for c in scene.colliders):
         # centres of all [[collider]] entries, in scene order (static ones as written)
         out["collider_x"] = np.array([c.centre(state.t) for c in scene.colliders])
@@ -191,6 +225,10 @@ def effective_record(scene: Scene) -> dict:
         "collider": [c.record() for c in scene.colliders],
         "output": {"formats": scene.output.formats},
     }
+    if scene.output.fields:             # only when asked: older checkpoints resume as they were
+        rec["output"]["fields"] = scene.output.fields
+    if scene.output.grid:
+        rec["output"]["grid"] = True
     # tables this function does not know (added to the scene format later) count as written
     for key, value in scene.source.items():
         if key not in rec and key != "version":
@@ -334,16 +372,18 @@ def _clear_outputs(out: Path) -> None:
     for sub, pattern in ((FRAMES_DIR, f"*{FRAME_SUFFIX}"), (PLY_DIR, f"*{PLY_SUFFIX}"),
                          (VTK_DIR, f"*{VTP_SUFFIX}"), (RENDER_DIR, f"*{IMAGE_SUFFIX}"),
                          (FRAMES_DIR, TMP_PATTERN), (PLY_DIR, TMP_PATTERN),
-                         (VTK_DIR, TMP_PATTERN)):
+                         (VTK_DIR, TMP_PATTERN), (GRID_DIR, f"*{VTI_SUFFIX}"),
+                         (GRID_DIR, TMP_PATTERN)):
         for p in (out / sub).glob(pattern):
             p.unlink()
     for name in (PVD_NAME, LOG_NAME, CHECKPOINT_NAME, SUMMARY_NAME, MOVIE_NAME, PREVIEW_NAME,
-                 USD_NAME, USD_TMP_NAME):
+                 USD_NAME, USD_TMP_NAME, GRID_PVD_NAME):
         (out / name).unlink(missing_ok=True)
 
 
 def _drop_frames_after(out: Path, frame: int) -> None:
-    for sub, ext in ((FRAMES_DIR, FRAME_SUFFIX), (PLY_DIR, PLY_SUFFIX), (VTK_DIR, VTP_SUFFIX)):
+    for sub, ext in ((FRAMES_DIR, FRAME_SUFFIX), (PLY_DIR, PLY_SUFFIX), (VTK_DIR, VTP_SUFFIX),
+                     (GRID_DIR, VTI_SUFFIX)):
         for p in (out / sub).glob(f"*{ext}"):
             if p.stem.isdigit() and int(p.stem) > frame:
                 p.unlink()
@@ -507,6 +547,8 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
     record = scene_record(scene)
     effective = effective_record(scene)
     formats = scene.output.formats
+    sources = grain_sources(scene)
+    radius = grain_radius(scene.cell_size, scene.per_cell)
     if progress is None:
         progress = sys.stderr.isatty()
 
@@ -587,9 +629,16 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
                 "overrides": list(scene.overrides), "totals": totals, **extra}
 
     def write_frame_files(k: int, fstats: FrameStats | None, frame_wall: float) -> None:
-        arrays = _frame_arrays(state, scene)
+        need_cells = scene.output.grid or any(f in GRID_FIELDS for f in scene.output.fields)
+        cells = cell_fields(model, state) if need_cells else None
+        arrays = _frame_arrays(state, scene, model, sources, cells)
         write_frame(out, k, **arrays)
-        write_exports(out, k, formats, state.t, arrays["x"], arrays["v"])
+        if scene.output.grid:
+            write_grid(out, k, cells, model.grid.cell_size, state.t,
+                       [(i, times[i]) for i in range(k + 1)])
+        if set(formats) & {"ply", "vtk"}:
+            attributes = grain_attributes(arrays, radius, sources)
+            write_exports(out, k, formats, state.t, arrays["x"], arrays["v"], attributes)
         if "vtk" in formats:
             write_pvd(out, [(i, times[i]) for i in range(k + 1)])
         rec = (fstats or FrameStats()).record(k, state, frame_wall, wall_total())
@@ -654,7 +703,7 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
             bar.on_frame(k, state.t)
         if "usd" in formats:        # one stage for the run: written once, from the frames
             try:
-                write_usd_run(out, scene)
+                write_usd_run(out, scene, sources)
             except OSError as exc:
                 raise WriteError(_write_failure(exc, out, last_frame)) from None
         status = "ok"

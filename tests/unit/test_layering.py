@@ -199,12 +199,12 @@ def test_the_run_folder_names_are_written_out_only_in_io_folder():
     # every file and folder name of a run folder (docs/output-format.md) is a constant of
     # run_folder; elsewhere no string (docstrings aside) equals one (or a suffix's glob,
     # "*.npz"), and none holds a file name (e.g. a help text "DIR/movie.mp4"). PLY_DIR, VTK_DIR and RENDER_DIR are left out of
-    # the check: "ply" and "vtk" are also the format names of [output] formats and "render"
-    # the command's name
+    # the check: "ply" and "vtk" are also the format names of [output] formats, "render"
+    # the command's name, and "grid" (GRID_DIR) the [output] key and the summary's grid shape
     names = _run_folder_names()
     assert {"FRAMES_DIR", "PLY_DIR", "VTK_DIR", "PVD_NAME", "LOG_NAME", "CHECKPOINT_NAME",
             "SUMMARY_NAME", "RENDER_DIR", "MOVIE_NAME", "PREVIEW_NAME"} <= set(names)
-    for folder in ("PLY_DIR", "VTK_DIR", "RENDER_DIR"):
+    for folder in ("PLY_DIR", "VTK_DIR", "RENDER_DIR", "GRID_DIR"):
         del names[folder]
     files = {v for k, v in names.items() if k.endswith("_NAME")}
     literals = set(names.values()) | {"*" + v for k, v in names.items() if k.endswith("_SUFFIX")}

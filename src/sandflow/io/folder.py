@@ -33,6 +33,12 @@ USD_NAME = "sand.usdc"
 USD_TMP_NAME = ".sand.tmp.usdc"
 """DIR/.sand.tmp.usdc: the stage while usd-core writes it (it picks the file format by the
 suffix; renamed to USD_NAME when done)."""
+GRID_DIR = "grid"
+"""DIR/grid/: the grid's cell fields NNNNN.vti (VTK ImageData; ``[output] grid = true``)."""
+VTI_SUFFIX = ".vti"
+"""Suffix of an ImageData file in DIR/grid/."""
+GRID_PVD_NAME = "grid.pvd"
+"""DIR/grid.pvd: the ParaView series listing the .vti files with their times."""
 LOG_NAME = "log.jsonl"
 """DIR/log.jsonl: one JSON line per frame."""
 CHECKPOINT_NAME = "checkpoint.npz"
@@ -77,6 +83,11 @@ def ply_path(out_dir: str | Path, index: int) -> Path:
 def vtp_path(out_dir: str | Path, index: int) -> Path:
     """DIR/vtk/NNNNN.vtp."""
     return Path(out_dir) / VTK_DIR / numbered(index, VTP_SUFFIX)
+
+
+def vti_path(out_dir: str | Path, index: int) -> Path:
+    """DIR/grid/NNNNN.vti."""
+    return Path(out_dir) / GRID_DIR / numbered(index, VTI_SUFFIX)
 
 
 def image_path(out_dir: str | Path, index: int) -> Path:

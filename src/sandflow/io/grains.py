@@ -33,14 +33,16 @@ def grain_radius(cell_size: float, per_cell: int) -> float:
     return 0.5 * cell_size / per_cell
 
 
-def grain_attributes(frame: dict, radius: float, source=None) -> dict:
-    """name -> (N,) or (N, ...) array of the frame's grains: id (int64), radius (float32),
-    source (int32; the frame's own ``source`` first, else ``source``, else left out), and the
-    ``FIELDS`` the frame holds (float32)."""
+def grain_attributes(frame: dict, radius: float | None, source=None) -> dict:
+    """name -> (N,) or (N, ...) array of the frame's grains: id (int64), radius (float32; the
+    frame's own, else ``radius``, else left out), source (int32; the frame's own, else
+    ``source``, else left out), and the ``FIELDS`` the frame holds (float32)."""
     n = len(frame["x"])
-    out = {"id": grain_ids(frame),
-           "radius": (np.asarray(frame["radius"], np.float32) if "radius" in frame
-                      else np.full(n, radius, np.float32))}
+    out = {"id": grain_ids(frame)}
+    if "radius" in frame:
+        out["radius"] = np.asarray(frame["radius"], np.float32)
+    elif radius is not None:
+        out["radius"] = np.full(n, radius, np.float32)
     src = frame.get("source", source)
     if src is not None:
         src = np.asarray(src).astype(np.int32)
@@ -59,4 +61,20 @@ def stress3(s: np.ndarray) -> np.ndarray:
     d = s.shape[1]
     out = np.zeros((len(s), 3, 3), np.float32)
     out[:, :d, :d] = s
+    return out
+
+
+def scalar_columns(attributes: dict) -> list[tuple[str, np.ndarray]]:
+    """The attributes as named (N,) columns (PLY properties): the stress tensor as its six
+    components stress_xx, stress_xy, stress_xz, stress_yy, stress_yz, stress_zz (z ones 0 in
+    2D); the others as they are."""
+    out = []
+    for name, arr in attributes.items():
+        if name == "stress":
+            s = stress3(arr)
+            for a in range(3):
+                for b in range(a, 3):
+                    out.append((f"stress_{'xyz'[a]}{'xyz'[b]}", s[:, a, b]))
+        else:
+            out.append((name, arr))
     return out
