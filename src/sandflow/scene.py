@@ -474,6 +474,7 @@ class OutputOptions:
         the default view.
     fields: per-grain arrays (GRAIN_FIELDS) added to the frames, in GRAIN_FIELDS order.
     grid: write the grid's cell fields (pressure, phi, velocity, stress) as VTK ImageData.
+    forces: write the sand's force and torque on the walls, colliders and bodies per frame.
     """
 
     formats: tuple[str, ...] = ("npz",)
@@ -482,6 +483,7 @@ class OutputOptions:
     camera: dict | None = None
     fields: tuple[str, ...] = ()
     grid: bool = False
+    forces: bool = False
 
 
 def _choices(key: str, value, allowed, what: str) -> list:
@@ -497,12 +499,14 @@ def _choices(key: str, value, allowed, what: str) -> list:
 
 
 def parse_output(out: dict, dim: int) -> OutputOptions:
-    _check_keys("output", out, {"formats", "color", "resolution", "camera", "fields", "grid"})
+    _check_keys("output", out, {"formats", "color", "resolution", "camera", "fields", "grid",
+                                "forces"})
     opts = OutputOptions()
-    if "grid" in out:
-        if not isinstance(out["grid"], bool):
-            raise SceneError(f"[output] grid = {out['grid']!r}: must be true or false")
-        opts.grid = out["grid"]
+    for key in ("grid", "forces"):
+        if key in out:
+            if not isinstance(out[key], bool):
+                raise SceneError(f"[output] {key} = {out[key]!r}: must be true or false")
+            setattr(opts, key, out[key])
     if "fields" in out:
         value = _choices("fields", out["fields"], GRAIN_FIELDS, "field")
         opts.fields = tuple(f for f in GRAIN_FIELDS if f in value)

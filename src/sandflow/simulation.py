@@ -33,9 +33,10 @@ from .solver.particles import particle_mass, seed_box, seed_sphere
 from .io.folder import (CHECKPOINT_NAME, FRAME_SUFFIX, FRAMES_DIR, IMAGE_SUFFIX, LOG_NAME,
                          MOVIE_NAME, PLY_DIR, PLY_SUFFIX, PREVIEW_NAME, PVD_NAME, RENDER_DIR,
                          RUN_MARKERS, SUMMARY_NAME, TMP_PATTERN, USD_NAME, USD_TMP_NAME, VTK_DIR,
-                         VTP_SUFFIX, GRID_DIR, GRID_PVD_NAME, VTI_SUFFIX)
+                         VTP_SUFFIX, GRID_DIR, GRID_PVD_NAME, VTI_SUFFIX, FORCES_NAME)
 from .io.lock import FolderInUse, RunFolderLock
 from .io.usd import load_pxr, write_usd_run
+from .io.forces import csv_rows, read_rows as read_force_rows, write_csv as write_forces_csv
 from .scene import Scene, SceneError
 from .solver.step import Model, State, StepStats, step, time_step
 from .solver.fields import cell_fields, grain_fields
@@ -49,7 +50,8 @@ def build(scene: Scene) -> tuple[Model, State]:
     static = tuple(c for c in scene.colliders if isinstance(c, BoxCollider))
     movers = tuple(c for c in scene.colliders if isinstance(c, MovingCollider))
     model = Model(grid=grid, material=scene.material, settings=scene.settings,
-                  gravity=scene.gravity, colliders=static, movers=movers)
+                  gravity=scene.gravity, colliders=static, movers=movers,
+                  record_forces=scene.output.forces)
     x, v, _ = seed_grains(scene, grid, model.colliders, model.kinematic_bodies(0.0, 0.0))
     bodies = [b.copy() for b in scene.bodies]
     m = np.full(len(x), particle_mass(scene.material.density, h, grid.dim, scene.per_cell))
@@ -227,8 +229,9 @@ def effective_record(scene: Scene) -> dict:
     }
     if scene.output.fields:             # only when asked: older checkpoints resume as they were
         rec["output"]["fields"] = scene.output.fields
-    if scene.output.grid:
-        rec["output"]["grid"] = True
+    for key in ("grid", "forces"):
+        if getattr(scene.output, key):
+            rec["output"][key] = True
     # tables this function does not know (added to the scene format later) count as written
     for key, value in scene.source.items():
         if key not in rec and key != "version":
@@ -277,10 +280,14 @@ class FrameStats:
                       "max_phi_predicted": 0.0, "max_overfill": 0.0, "density_passes": 0,
                       "yield_ratio": 0.0}
         self.phase = {"transfer": 0.0, "density": 0.0, "friction": 0.0, "pressure": 0.0}
+        self.impulse = {}           # the forces' time integrals over the frame's steps
 
     def add(self, st: StepStats) -> None:
         self.steps += 1
         self.dt.append(st.dt)
+        if st.forces is not None:
+            for k, val in st.forces.items():
+                self.impulse[k] = self.impulse.get(k, 0.0) + st.dt * np.asarray(val, float)
         for k in self.sums:
             self.sums[k] += getattr(st, k, 0)
         for k in self.maxes:
@@ -291,7 +298,8 @@ class FrameStats:
     def snapshot(self) -> dict:
         """The stats so far as JSON data (a checkpoint taken within a frame keeps them)."""
         return {"steps": self.steps, "dt": list(self.dt), "sums": dict(self.sums),
-                "maxes": dict(self.maxes), "phase": dict(self.phase)}
+                "maxes": dict(self.maxes), "phase": dict(self.phase),
+                "impulse": {k: np.asarray(v).tolist() for k, v in self.impulse.items()}}
 
     @classmethod
     def restored(cls, snap: dict | None) -> "FrameStats":
@@ -301,6 +309,34 @@ class FrameStats:
             out.sums.update(snap["sums"])
             out.maxes.update(snap["maxes"])
             out.phase.update(snap["phase"])
+            out.impulse = {k: np.asarray(v, float) for k, v in snap.get("impulse", {}).items()}
+        return out
+
+    def mean_forces(self, scene: Scene, model: Model) -> dict:
+        """The frame keys of the forces (io.forces.FORCE_KEYS): the sand's force and torque on
+        the walls, the colliders (scene order) and the bodies, averaged over the frame's
+        steps by their dt (zero without steps: frame 0)."""
+        d = scene.dim
+        na = 1 if d == 2 else 3
+        span = sum(self.dt)
+
+        def mean(key, n):
+            shape = (n, d) if not key.endswith("torque") else ((n,) if d == 2 else (n, 3))
+            if key not in self.impulse or span <= 0:
+                return np.zeros(shape)
+            return (self.impulse[key] / span).reshape(shape)
+        static = iter(zip(mean("static", len(model.colliders)),
+                          mean("static_torque", len(model.colliders))))
+        movers = iter(zip(mean("movers", len(model.movers)),
+                          mean("mover_torque", len(model.movers))))
+        cols = [next(movers) if isinstance(c, MovingCollider) else next(static)
+                for c in scene.colliders]
+        out = {"wall_force": mean("walls", 2 * d), "wall_torque": mean("wall_torque", 2 * d),
+               "collider_force": np.array([c[0] for c in cols]).reshape(len(cols), d),
+               "collider_torque": np.array([c[1] for c in cols]).reshape(
+                   (len(cols),) if d == 2 else (len(cols), na)),
+               "body_force": mean("bodies", len(scene.bodies)),
+               "body_torque": mean("body_torque", len(scene.bodies))}
         return out
 
     def record(self, frame: int, state: State, wall: float, wall_total: float) -> dict:
@@ -377,7 +413,7 @@ def _clear_outputs(out: Path) -> None:
         for p in (out / sub).glob(pattern):
             p.unlink()
     for name in (PVD_NAME, LOG_NAME, CHECKPOINT_NAME, SUMMARY_NAME, MOVIE_NAME, PREVIEW_NAME,
-                 USD_NAME, USD_TMP_NAME, GRID_PVD_NAME):
+                 USD_NAME, USD_TMP_NAME, GRID_PVD_NAME, FORCES_NAME):
         (out / name).unlink(missing_ok=True)
 
 
@@ -575,6 +611,7 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
         totals["resumed_at_frames"] = totals.get("resumed_at_frames", []) + [frame0]
         partial = ck.meta.get("partial_frame")      # stopped within frame frame0 + 1
         log_lines = _read_log(out, frame0)
+        force_rows = read_force_rows(out, frame0)
         _drop_frames_after(out, frame0)
     else:
         out.mkdir(parents=True, exist_ok=True)
@@ -588,6 +625,7 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
                                   "pressure": 0.0},
                   "resumed_at_frames": []}
         log_lines = []
+        force_rows = []
         partial = None
     (out / FRAMES_DIR).mkdir(parents=True, exist_ok=True)
 
@@ -632,7 +670,12 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
         need_cells = scene.output.grid or any(f in GRID_FIELDS for f in scene.output.fields)
         cells = cell_fields(model, state) if need_cells else None
         arrays = _frame_arrays(state, scene, model, sources, cells)
+        if scene.output.forces:
+            arrays.update((fstats or FrameStats()).mean_forces(scene, model))
         write_frame(out, k, **arrays)
+        if scene.output.forces:
+            force_rows.extend(csv_rows(k, arrays, scene.dim))
+            write_forces_csv(out, scene.dim, force_rows)
         if scene.output.grid:
             write_grid(out, k, cells, model.grid.cell_size, state.t,
                        [(i, times[i]) for i in range(k + 1)])

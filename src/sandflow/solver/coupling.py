@@ -534,10 +534,23 @@ class Coupling:
     def velocity_change(self, pressure_impulse, friction_impulse=None) -> list[np.ndarray]:
         """dV_b = M_b^-1 J_b for the scaled face impulses f_p = -D1 p and f_s = D2 s:
         J = (rho h^(d+1) / dt) (B_p^T f_p + B_s^T f_s)."""
+        g = self.generalized_sums(pressure_impulse, friction_impulse)
+        return [self.impulse_scale * (m @ x) for m, x in zip(self.minv, g)]
+
+    def generalized_sums(self, pressure_impulse, friction_impulse=None) -> list[np.ndarray]:
+        """B_p^T f_p + B_s^T f_s per body (``velocity_change``)."""
         g = self.BT(pressure_impulse, Rows.PRESSURE)
         if friction_impulse is not None:
             g = [a + b for a, b in zip(g, self.BT(friction_impulse, Rows.FRICTION))]
-        return [self.impulse_scale * (m @ x) for m, x in zip(self.minv, g)]
+        return g
+
+    def impulses(self, pressure_impulse, friction_impulse=None) -> list[np.ndarray]:
+        """J_b = (rho h^(d+1) / dt) (B_p^T f_p + B_s^T f_s) [N s], per body (kinematic ones
+        included): the generalized impulse (linear, then angular about the body's centre)
+        the sand's constraint stresses give the body in the step (a diagnostic: the bodies
+        move by ``velocity_change``)."""
+        g = self.generalized_sums(pressure_impulse, friction_impulse)
+        return [self.impulse_scale * x for x in g]
 
     def pressure_extra(self, faces):
         """(W - 1) f + K_p f (the coupling part of A1 between D1^T and D1)."""
@@ -633,6 +646,9 @@ class NeutralCoupling:
         return ds
 
     def velocity_change(self, pressure_impulse, friction_impulse=None) -> list:
+        return []
+
+    def impulses(self, pressure_impulse, friction_impulse=None) -> list:
         return []
 
     def update_bodies(self, bodies, body_dv) -> None:

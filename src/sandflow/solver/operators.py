@@ -54,11 +54,13 @@ def grad_adjoint(mask: SolidMask, g: list[np.ndarray], walls: bool = True):
     return (cell, wall) if walls else cell
 
 
-def stress_div(mask: SolidMask, s_diag: np.ndarray, s_off: list[np.ndarray]) -> list[np.ndarray]:
+def stress_div(mask: SolidMask, s_diag: np.ndarray, s_off: list[np.ndarray],
+               masked: bool = True) -> list[np.ndarray]:
     """D2: stress components -> face vector div(s) (unit difference).
 
     s_diag: (d, *cells) diagonal entries s_aa; s_off: one edge array per pair in grid.edge_pairs.
-    Output is zero on faces between two solid cells.
+    Output is zero on faces that are not open (``masked``; without, the differences on every
+    face, as if all were open: ``forces``).
     """
     grid = mask.grid
     out = []
@@ -69,7 +71,7 @@ def stress_div(mask: SolidMask, s_diag: np.ndarray, s_off: list[np.ndarray]) -> 
                 f = f + np.diff(s_off[k], axis=j)
             elif a == j:
                 f = f + np.diff(s_off[k], axis=i)
-        out.append(np.where(mask.open_face[a], f, 0.0))
+        out.append(np.where(mask.open_face[a], f, 0.0) if masked else f)
     return out
 
 

@@ -38,6 +38,7 @@ from .bodies import push_particles_out, resolve_wall_contact
 from .colliders import push_out, solid_cells
 from .config import Material, SolverSettings
 from .coupling import Coupling, NeutralCoupling, couple
+from .forces import step_forces
 from .grid import Grid, SolidMask, pad_axis, take
 from .operators import divergence
 from .region import Region, RegionCache
@@ -87,6 +88,7 @@ class Model:
     gravity: tuple[float, ...] | None = None
     colliders: tuple = ()       # static box colliders (``colliders.BoxCollider``), voxelised
     movers: tuple = ()          # kinematic colliders (``colliders.MovingCollider``)
+    record_forces: bool = False     # StepStats.forces: the sand's force on walls and solids
 
     def __post_init__(self):
         if self.gravity is None:
@@ -125,17 +127,19 @@ class Model:
             points = np.concatenate([points, np.clip(corners, 0, self.grid.size)])
         return self.regions.region(points)
 
-    def kinematic_bodies(self, t: float, dt: float, region: Region | None = None) -> list:
+    def kinematic_bodies(self, t: float, dt: float, region: Region | None = None,
+                         indexed: bool = False) -> list:
         """The moving colliders as kinematic bodies for the step [t, t + dt]; with ``region``
-        only those that reach into it (the others cannot touch the sand in this step)."""
+        only those that reach into it (the others cannot touch the sand in this step); with
+        ``indexed`` (index in ``movers``, body) pairs."""
         out = []
-        for mover in self.movers:
+        for k, mover in enumerate(self.movers):
             if region is not None:
                 c, e = mover.centre(t), mover.extent() + self.grid.cell_size
                 lo = region.origin
                 if np.any(c + e < lo) or np.any(c - e > lo + region.grid.size):
                     continue
-            out.append(mover.body(t, dt))
+            out.append((k, mover.body(t, dt)) if indexed else mover.body(t, dt))
         return out
 
 
@@ -239,6 +243,7 @@ class StepStats:
     density_passes: int = 0         # correction passes taken (0: no cell over 1 + density_tol)
     max_overfill: float = 0.0       # max(phi - 1, 0) over fluid cells after the correction
     region_cells: int = 0
+    forces: dict | None = None      # with Model.record_forces: ``forces.step_forces``
     times: dict = field(default_factory=lambda: {"transfer": 0.0, "density": 0.0,
                                                  "friction": 0.0, "pressure": 0.0})
 
@@ -421,6 +426,8 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
     impulse = (impulse_p if impulse_s is None else
                [i + d_ for i, d_ in zip(impulse_p, impulse_s)])
     body_dv = coupling.velocity_change(impulse_p, impulse_s)
+    if model.record_forces:             # a diagnostic: nothing above depends on it
+        stats.forces = {"impulses": coupling.impulses(impulse_p, impulse_s)}
     return impulse, donor, body_dv
 
 
@@ -522,6 +529,17 @@ def step(model: Model, state: State, dt: float) -> StepStats:
     v_new = update_face_velocity(region, fields, vstar, has_mass, impulse, donor, dt,
                                  coupling)                                   # 5
     v_pic = grid_to_particles(model, region, state, fields, v_new, dt, coupling)  # 6
+    if model.record_forces:
+        movers = [k for k, _ in model.kinematic_bodies(state.t, dt, region, indexed=True)]
+        # the momentum of the sand on closed faces (mass splatted into a solid), which the
+        # step sets to 0: the solid takes it
+        unit = model.material.density * region.grid.cell_volume
+        held = region.paste([np.where(region.mask.open_face[a], 0.0,
+                                      unit * fields.face_phi[a] * vstar[a])
+                             for a in range(model.grid.dim)],
+                            [(a,) for a in range(model.grid.dim)],
+                            [model.grid.face_shape(a) for a in range(model.grid.dim)])
+        stats.forces = step_forces(model, state, stats.forces["impulses"], movers, dt, held)
     advect_and_contact(model, state, bodies, v_pic, dt)
     stats.times["transfer"] += time.perf_counter() - t0
     state.t += dt
