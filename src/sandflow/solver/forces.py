@@ -150,9 +150,7 @@ def step_forces(model, state, impulses, movers, dt: float, held=None) -> dict:
     ``mover_torque`` (model.movers; zero where a mover did not reach the step's region),
     ``bodies`` / ``body_torque`` (state.bodies). ``impulses``: ``Coupling.impulses`` of the
     step (dynamic bodies first, then the kinematic ones of ``movers``, their indices)."""
-    owners = getattr(model, "_force_owners", None)
-    if owners is None:
-        owners = model._force_owners = BoundaryOwners(model)
+    owners = model.boundary_owners
     d = model.grid.dim
     force, torque = wall_forces(model, state, owners, held, dt)
     na = 1 if d == 2 else 3

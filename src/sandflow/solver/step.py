@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -38,7 +39,7 @@ from .bodies import push_particles_out, resolve_wall_contact
 from .colliders import push_out, solid_cells
 from .config import Material, SolverSettings
 from .coupling import Coupling, NeutralCoupling, couple
-from .forces import step_forces
+from .forces import BoundaryOwners, step_forces
 from .grid import Grid, SolidMask, pad_axis, take
 from .operators import divergence
 from .region import Region, RegionCache
@@ -102,6 +103,11 @@ class Model:
         self.friction = self.full_region.friction
         self.regions = RegionCache(self.mask, margin=self.settings.region_margin,
                                    yield_set=yield_set)
+
+    @cached_property
+    def boundary_owners(self) -> BoundaryOwners:
+        """Which solid each boundary face touches (``forces.BoundaryOwners``; for forces)."""
+        return BoundaryOwners(self)
 
     @property
     def scale(self) -> float:
