@@ -1,7 +1,7 @@
 """The force and torque the sand exerts on the domain walls, the static colliders, the moving
 colliders and the rigid bodies in one step, from the step's constraint stresses (a diagnostic
-of ``[output] forces``: computed after the projections, it changes nothing; docs/method.md,
-Forces).
+of ``[output] forces``: computed after the projections, it changes nothing;
+docs/output-format.md, Forces).
 
 Walls and static colliders. The step changes the sand's momentum on its open faces (those
 touching a fluid cell, wall faces included) by dt h^(d-1) (-D1 p + D2 s) (p, s in Pa, unit
