@@ -583,7 +583,9 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
     record = scene_record(scene)
     effective = effective_record(scene)
     formats = scene.output.formats
-    sources = grain_sources(scene)
+    # the grains' [[sand]] indices, for the exports and [output] fields (a second seeding)
+    wants_sources = set(formats) & {"ply", "vtk", "usd"} or "source" in scene.output.fields
+    sources = grain_sources(scene) if wants_sources else None
     radius = grain_radius(scene.cell_size, scene.per_cell)
     if progress is None:
         progress = sys.stderr.isatty()
