@@ -101,3 +101,20 @@ def test_forces_leave_the_frames_unchanged(body_runs):
         assert "body_force" not in b
         for key in b:
             assert np.array_equal(a[key], b[key]), key
+
+
+def test_3d_layer_rests_on_the_floor_and_the_walls(tmp_path):
+    # a 3 cell deep layer in a 8 x 8 cell box: the floor and the four side walls' friction
+    # together carry its weight; the side walls are pushed outward
+    sc = parse_scene({"domain": {"size": [0.16, 0.16, 0.12], "cell_size": H},
+                      "time": {"end": 0.1, "fps": 10}, "material": {"alpha": 0.6},
+                      "sand": [{"shape": "box", "min": [0, 0, 0], "max": [0.16, 0.16, 0.06]}],
+                      "output": {"forces": True}})
+    run(sc, tmp_path / "run", progress=False)
+    d = frames(tmp_path / "run")[-1]
+    weight = len(d["x"]) * 1600 * H**3 / 8 * G
+    f = d["wall_force"]                         # x-, x+, y-, y+, floor, z+
+    assert abs(-f[:, 2].sum() / weight - 1) < 0.01, -f[:, 2].sum() / weight
+    assert -f[4, 2] > 0.8 * weight and np.all(f[:4, 2] < 0)
+    assert f[0, 0] < 0 < f[1, 0] and f[2, 1] < 0 < f[3, 1]
+    assert d["wall_torque"].shape == (6, 3)
