@@ -299,7 +299,8 @@ class FrameStats:
         """The stats so far as JSON data (a checkpoint taken within a frame keeps them)."""
         return {"steps": self.steps, "dt": list(self.dt), "sums": dict(self.sums),
                 "maxes": dict(self.maxes), "phase": dict(self.phase),
-                "impulse": {k: np.asarray(v).tolist() for k, v in self.impulse.items()}}
+                "impulse": {k: {"shape": list(np.shape(v)), "values": np.ravel(v).tolist()}
+                            for k, v in self.impulse.items()}}
 
     @classmethod
     def restored(cls, snap: dict | None) -> "FrameStats":
@@ -309,7 +310,8 @@ class FrameStats:
             out.sums.update(snap["sums"])
             out.maxes.update(snap["maxes"])
             out.phase.update(snap["phase"])
-            out.impulse = {k: np.asarray(v, float) for k, v in snap.get("impulse", {}).items()}
+            out.impulse = {k: np.asarray(v["values"], float).reshape(v["shape"])
+                           for k, v in snap.get("impulse", {}).items()}
         return out
 
     def mean_forces(self, scene: Scene, model: Model) -> dict:

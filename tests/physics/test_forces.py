@@ -32,9 +32,12 @@ def frames(out):
 def layer(tmp_path_factory):
     """A layer 6 cm deep across the whole floor."""
     out = tmp_path_factory.mktemp("forces") / "layer"
-    run(scene(sand=[{"shape": "box", "min": [0.0, 0.0], "max": [0.4, 0.06]}]), out,
-        progress=False)
+    run(layer_scene(), out, progress=False)
     return out
+
+
+def layer_scene():
+    return scene(sand=[{"shape": "box", "min": [0.0, 0.0], "max": [0.4, 0.06]}])
 
 
 @pytest.fixture(scope="module")
@@ -78,6 +81,26 @@ def test_forces_csv_holds_the_frames_forces(layer):
     last = {r["object"]: r for r in rows if int(r["frame"]) == len(fr) - 1}
     assert float(last["floor"]["fy"]) == fr[-1]["wall_force"][2, 1]
     assert float(last["wall_x+"]["tz"]) == fr[-1]["wall_torque"][1]
+
+
+def test_a_resumed_run_writes_the_same_forces(layer, tmp_path):
+    # stopped within frame 2, resumed: the same forces.csv, the frame's partial sums kept
+    from sandflow.simulation import Interrupted
+
+    class StopAfter:
+        def __init__(self, n):
+            self.n = n
+
+        def is_set(self):
+            self.n -= 1
+            return self.n < 0
+
+    out = tmp_path / "run"
+    with pytest.raises(Interrupted):
+        run(layer_scene(), out, progress=False, stop=StopAfter(8))
+    run(layer_scene(), out, progress=False, resume=True)
+    assert (out / "forces.csv").read_text() == (layer / "forces.csv").read_text()
+    assert np.array_equal(frames(out)[-1]["wall_force"], frames(layer)[-1]["wall_force"])
 
 
 def test_body_resting_on_sand_feels_its_weight(body_runs):
