@@ -21,7 +21,7 @@ def test_the_api_page_names_exist():
     text = DOC.read_text()
     for module, names in ((scene, ("load_scene", "parse_scene")),
                           (simulation, ("build", "advance", "run")),
-                          (frames, ("list_frames", "read_frame", "read_summary")),
+                          (frames, ("Run", "list_frames", "read_frame", "read_summary")),
                           (fields, ("cell_fields", "grain_fields"))):
         for name in names:
             assert f"{name}(" in text and callable(getattr(module, name)), name

@@ -81,3 +81,28 @@ def read_summary(run_dir: Path) -> dict:
         raise RunError(f"{path}: missing; it is written by sandflow run") from None
     except (OSError, ValueError) as exc:
         raise RunError(f"{path}: unreadable ({exc})") from None
+
+
+class Run:
+    """A run folder read back (the notebook reader): ``summary`` (summary.json as a dict),
+    ``len(run)`` frames, ``run[k]`` frame k as a dict of arrays (read when asked), ``times``
+    [s], and ``run.stack(key)`` one key of every frame stacked, e.g. ``run.stack("x")`` (F, N, d).
+    Raises RunError for a folder without frames or summary."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.summary = read_summary(self.path)
+        self.paths = [p for _, p in list_frames(self.path)]
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+    def __getitem__(self, k: int) -> dict:
+        return read_frame(self.paths[k])
+
+    @property
+    def times(self) -> list[float]:
+        return [float(self[k]["t"]) for k in range(len(self))]
+
+    def stack(self, key: str) -> np.ndarray:
+        return np.stack([self[k][key] for k in range(len(self))])
