@@ -25,7 +25,7 @@ from . import __version__
 from .io.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .solver.bodies import Shape
 from .solver.colliders import BoxCollider, MovingCollider
-from .io.export import write_exports, write_pvd
+from .io.export import write_exports, write_grid, write_pvd
 from .solver.emitters import Seeding
 from .solver.grid import Grid
 from .io.frames import atomic_write_bytes, write_frame, write_json
@@ -33,10 +33,15 @@ from .solver.particles import particle_mass, seed_box, seed_sphere
 # the names live in run_folder; LOG_NAME and SUMMARY_NAME stay importable from here
 from .io.folder import (CHECKPOINT_NAME, FRAME_SUFFIX, FRAMES_DIR, IMAGE_SUFFIX, LOG_NAME,
                          MOVIE_NAME, PLY_DIR, PLY_SUFFIX, PREVIEW_NAME, PVD_NAME, RENDER_DIR,
-                         RUN_MARKERS, SUMMARY_NAME, TMP_PATTERN, VTK_DIR, VTP_SUFFIX)
+                         RUN_MARKERS, SUMMARY_NAME, TMP_PATTERN, USD_NAME, USD_TMP_NAME, VTK_DIR,
+                         VTP_SUFFIX, GRID_DIR, GRID_PVD_NAME, VTI_SUFFIX, FORCES_NAME)
 from .io.lock import FolderInUse, RunFolderLock
+from .io.usd import load_pxr, write_usd_run
+from .io.forces import csv_rows, read_rows as read_force_rows, write_csv as write_forces_csv
 from .scene import Scene, SceneError
 from .solver.step import Model, State, StepStats, step, time_step
+from .solver.fields import cell_fields, grain_fields
+from .io.grains import FIELDS as GRID_FIELDS, grain_attributes, grain_radius
 
 
 def build(scene: Scene) -> tuple[Model, State]:
@@ -46,42 +51,67 @@ def build(scene: Scene) -> tuple[Model, State]:
     static = tuple(c for c in scene.colliders if isinstance(c, BoxCollider))
     movers = tuple(c for c in scene.colliders if isinstance(c, MovingCollider))
     emitters = tuple(scene.emitters)
-    seeding = Seeding(h, scene.material.density, scene.per_cell, scene.jitter, scene.seed)
+    seeding = Seeding(h, scene.material.density, scene.per_cell, scene.jitter, scene.seed,
+                      first_source=len(scene.sand))
     model = Model(grid=grid, material=scene.material, settings=scene.settings,
                   gravity=scene.gravity, colliders=static, movers=movers, emitters=emitters,
-                  seeding=seeding if emitters else None)
+                  seeding=seeding if emitters else None, record_forces=scene.output.forces)
     for k, emitter in enumerate(emitters):
         if emitter.rate > 0 and len(emitter.sites(seeding.spacing)) == 0:
             raise SceneError(f"[[emitter]] #{k + 1}: its region holds no seeding site at this "
                              f"cell_size (sites every {seeding.spacing:g} m); make it larger")
+    x, v, source = seed_grains(scene, grid, model.colliders, model.kinematic_bodies(0.0, 0.0))
+    bodies = [b.copy() for b in scene.bodies]
+    m = np.full(len(x), particle_mass(scene.material.density, h, grid.dim, scene.per_cell))
+    emitted = np.zeros(len(emitters), np.int64) if emitters else None
+    return model, State(x=np.ascontiguousarray(x), v=np.ascontiguousarray(v), m=m, bodies=bodies,
+                        emitted=emitted, source=source)
+
+
+def grain_sources(scene: Scene) -> np.ndarray:
+    """(N,) the index of the [[sand]] entry (scene order, from 0) that made each particle of
+    ``build(scene)``'s state, in its particle order (which every frame keeps); for a run folder
+    whose frames lack ``source`` (emitted grains, which come later, carry theirs in the
+    frames)."""
+    h = scene.cell_size
+    grid = Grid(tuple(round(c / h) for c in scene.size), h)
+    static = tuple(c for c in scene.colliders if isinstance(c, BoxCollider))
+    movers = [c.body(0.0, 0.0) for c in scene.colliders if isinstance(c, MovingCollider)]
+    return seed_grains(scene, grid, static, movers)[2]
+
+
+def seed_grains(scene: Scene, grid: Grid, colliders, kinematic) -> tuple:
+    """The seeded particles of the scene's [[sand]] blocks, less those inside the static
+    ``colliders``, the bodies and the ``kinematic`` bodies (moving colliders at t = 0):
+    positions, velocities and the index of the block each came from (int32). A scene with
+    emitters may have no [[sand]]."""
+    h = scene.cell_size
     rng = np.random.default_rng(scene.seed)
-    xs, vs = [], []
-    for block in scene.sand:
+    xs, vs, src = [], [], []
+    for i, block in enumerate(scene.sand):
         if block["shape"] == Shape.BOX:
             pts = seed_box(block["min"], block["max"], h, scene.per_cell, scene.jitter, rng)
         else:
             pts = seed_sphere(block["center"], block["radius"], h, scene.per_cell, scene.jitter, rng)
         xs.append(pts)
         vs.append(np.broadcast_to(np.asarray(block["velocity"]), pts.shape))
+        src.append(np.full(len(pts), i, np.int32))
     x = np.concatenate(xs) if xs else np.zeros((0, grid.dim))
     v = np.concatenate(vs).astype(float) if vs else np.zeros((0, grid.dim))
+    source = np.concatenate(src) if src else np.zeros(0, np.int32)
     # drop particles seeded inside colliders
     keep = np.ones(len(x), bool)
-    for col in model.colliders:
+    for col in colliders:
         keep &= col.snapped(grid).signed_distance(x) >= 0
-    x, v = x[keep], v[keep]
+    x, v, source = x[keep], v[keep], source[keep]
     if len(x) == 0 and scene.sand:
         raise SceneError("[[sand]]: the sand blocks contain no particles at this cell_size")
-    bodies = [b.copy() for b in scene.bodies]
-    for body in bodies + model.kinematic_bodies(0.0, 0.0):   # nor inside a body
+    for body in list(scene.bodies) + list(kinematic):   # nor inside a body
         keep = body.signed_distance(x) >= 0
-        x, v = x[keep], v[keep]
+        x, v, source = x[keep], v[keep], source[keep]
     if len(x) == 0 and scene.sand:
         raise SceneError("[[sand]]: the sand blocks contain no particles outside the bodies")
-    m = np.full(len(x), particle_mass(scene.material.density, h, grid.dim, scene.per_cell))
-    emitted = np.zeros(len(emitters), np.int64) if emitters else None
-    return model, State(x=np.ascontiguousarray(x), v=np.ascontiguousarray(v), m=m, bodies=bodies,
-                        emitted=emitted)
+    return x, v, source
 
 
 class SimulationError(RuntimeError):
@@ -115,9 +145,22 @@ class Interrupted(KeyboardInterrupt):
         self.t, self.steps = t, steps
 
 
-def _frame_arrays(state: State, scene: Scene | None = None) -> dict:
+def _frame_arrays(state: State, scene: Scene | None = None, model: Model | None = None,
+                  sources: np.ndarray | None = None, cells: dict | None = None) -> dict:
     out = {"t": np.float64(state.t), "x": state.x.astype(np.float32),
            "v": state.v.astype(np.float32), "id": np.asarray(state.id, np.int64)}
+    fields = scene.output.fields if scene is not None else ()
+    if "radius" in fields:
+        out["radius"] = np.full(state.count, grain_radius(scene.cell_size, scene.per_cell),
+                                np.float32)
+    sources = state.source if state.source is not None else sources
+    emitted = scene is not None and bool(scene.emitters)    # the count varies: keep them
+    if ("source" in fields or emitted) and sources is not None:
+        out["source"] = np.asarray(sources, np.int32)
+    grid_names = [f for f in fields if f in GRID_FIELDS]
+    if grid_names and model is not None:
+        for name, arr in grain_fields(model, state, grid_names, cells).items():
+            out[name] = arr.astype(np.float32)
     if scene is not None and any(c.moves for c in scene.colliders):
         # centres of all [[collider]] entries, in scene order (static ones as written)
         out["collider_x"] = np.array([c.centre(state.t) for c in scene.colliders])
@@ -211,6 +254,11 @@ def effective_record(scene: Scene) -> dict:
         **({"emitter": [e.record() for e in scene.emitters]} if scene.emitters else {}),
         "output": {"formats": scene.output.formats},
     }
+    if scene.output.fields:             # only when asked: older checkpoints resume as they were
+        rec["output"]["fields"] = scene.output.fields
+    for key in ("grid", "forces"):
+        if getattr(scene.output, key):
+            rec["output"][key] = True
     # tables this function does not know (added to the scene format later) count as written
     for key, value in scene.source.items():
         if key not in rec and key != "version":
@@ -259,10 +307,14 @@ class FrameStats:
                       "max_phi_predicted": 0.0, "max_overfill": 0.0, "density_passes": 0,
                       "yield_ratio": 0.0}
         self.phase = {"transfer": 0.0, "density": 0.0, "friction": 0.0, "pressure": 0.0}
+        self.impulse = {}           # the forces' time integrals over the frame's steps
 
     def add(self, st: StepStats) -> None:
         self.steps += 1
         self.dt.append(st.dt)
+        if st.forces is not None:
+            for k, val in st.forces.items():
+                self.impulse[k] = self.impulse.get(k, 0.0) + st.dt * np.asarray(val, float)
         for k in self.sums:
             self.sums[k] += getattr(st, k, 0)
         for k in self.maxes:
@@ -273,7 +325,9 @@ class FrameStats:
     def snapshot(self) -> dict:
         """The stats so far as JSON data (a checkpoint taken within a frame keeps them)."""
         return {"steps": self.steps, "dt": list(self.dt), "sums": dict(self.sums),
-                "maxes": dict(self.maxes), "phase": dict(self.phase)}
+                "maxes": dict(self.maxes), "phase": dict(self.phase),
+                "impulse": {k: {"shape": list(np.shape(v)), "values": np.ravel(v).tolist()}
+                            for k, v in self.impulse.items()}}
 
     @classmethod
     def restored(cls, snap: dict | None) -> "FrameStats":
@@ -283,6 +337,35 @@ class FrameStats:
             out.sums.update(snap["sums"])
             out.maxes.update(snap["maxes"])
             out.phase.update(snap["phase"])
+            out.impulse = {k: np.asarray(v["values"], float).reshape(v["shape"])
+                           for k, v in snap.get("impulse", {}).items()}
+        return out
+
+    def mean_forces(self, scene: Scene, model: Model) -> dict:
+        """The frame keys of the forces (io.forces.FORCE_KEYS): the sand's force and torque on
+        the walls, the colliders (scene order) and the bodies, averaged over the frame's
+        steps by their dt (zero without steps: frame 0)."""
+        d = scene.dim
+        na = 1 if d == 2 else 3
+        span = sum(self.dt)
+
+        def mean(key, n):
+            shape = (n, d) if not key.endswith("torque") else ((n,) if d == 2 else (n, 3))
+            if key not in self.impulse or span <= 0:
+                return np.zeros(shape)
+            return (self.impulse[key] / span).reshape(shape)
+        static = iter(zip(mean("static", len(model.colliders)),
+                          mean("static_torque", len(model.colliders))))
+        movers = iter(zip(mean("movers", len(model.movers)),
+                          mean("mover_torque", len(model.movers))))
+        cols = [next(movers) if isinstance(c, MovingCollider) else next(static)
+                for c in scene.colliders]
+        out = {"wall_force": mean("walls", 2 * d), "wall_torque": mean("wall_torque", 2 * d),
+               "collider_force": np.array([c[0] for c in cols]).reshape(len(cols), d),
+               "collider_torque": np.array([c[1] for c in cols]).reshape(
+                   (len(cols),) if d == 2 else (len(cols), na)),
+               "body_force": mean("bodies", len(scene.bodies)),
+               "body_torque": mean("body_torque", len(scene.bodies))}
         return out
 
     def record(self, frame: int, state: State, wall: float, wall_total: float) -> dict:
@@ -354,15 +437,18 @@ def _clear_outputs(out: Path) -> None:
     for sub, pattern in ((FRAMES_DIR, f"*{FRAME_SUFFIX}"), (PLY_DIR, f"*{PLY_SUFFIX}"),
                          (VTK_DIR, f"*{VTP_SUFFIX}"), (RENDER_DIR, f"*{IMAGE_SUFFIX}"),
                          (FRAMES_DIR, TMP_PATTERN), (PLY_DIR, TMP_PATTERN),
-                         (VTK_DIR, TMP_PATTERN)):
+                         (VTK_DIR, TMP_PATTERN), (GRID_DIR, f"*{VTI_SUFFIX}"),
+                         (GRID_DIR, TMP_PATTERN)):
         for p in (out / sub).glob(pattern):
             p.unlink()
-    for name in (PVD_NAME, LOG_NAME, CHECKPOINT_NAME, SUMMARY_NAME, MOVIE_NAME, PREVIEW_NAME):
+    for name in (PVD_NAME, LOG_NAME, CHECKPOINT_NAME, SUMMARY_NAME, MOVIE_NAME, PREVIEW_NAME,
+                 USD_NAME, USD_TMP_NAME, GRID_PVD_NAME, FORCES_NAME):
         (out / name).unlink(missing_ok=True)
 
 
 def _drop_frames_after(out: Path, frame: int) -> None:
-    for sub, ext in ((FRAMES_DIR, FRAME_SUFFIX), (PLY_DIR, PLY_SUFFIX), (VTK_DIR, VTP_SUFFIX)):
+    for sub, ext in ((FRAMES_DIR, FRAME_SUFFIX), (PLY_DIR, PLY_SUFFIX), (VTK_DIR, VTP_SUFFIX),
+                     (GRID_DIR, VTI_SUFFIX)):
         for p in (out / sub).glob(f"*{ext}"):
             if p.stem.isdigit() and int(p.stem) > frame:
                 p.unlink()
@@ -432,6 +518,7 @@ def estimate_resources(scene: Scene) -> Resources:
     per_frame = 2 * d * 4 + 8 + 8                 # npz: float32 x and v, int64 id, zip overhead
     formats = set(scene.output.formats)
     per_frame += (2 * d * 4 + 4) * ("ply" in formats) + (2 * d * 4 + 12) * ("vtk" in formats)
+    per_frame += (2 * 3 * 4 + 4 + 8) * ("usd" in formats)
     disk = frames * particles * per_frame + (2 * d + 1) * 8 * particles + 8 * 10 * cells
     return Resources(cells=int(cells), particles=particles, frames=frames, memory=int(memory),
                      disk=int(disk))
@@ -501,6 +588,8 @@ def run(scene: Scene, out_dir: str | Path, progress: bool | None = None, resume:
     the frames so far are kept), WriteError (a file could not be written; likewise, and
     resumable) and KeyboardInterrupt (Interrupted at a step's end, or a hard interrupt)."""
     out = Path(out_dir)
+    if "usd" in scene.output.formats:
+        load_pxr()                  # usd-core missing: UsdUnavailable (a SceneError) up front
     if not force:
         check_resources(scene, out)
     if not resume:
@@ -525,6 +614,10 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
     record = scene_record(scene)
     effective = effective_record(scene)
     formats = scene.output.formats
+    # the grains' [[sand]] indices, for the exports and [output] fields (a second seeding)
+    wants_sources = set(formats) & {"ply", "vtk", "usd"} or "source" in scene.output.fields
+    sources = grain_sources(scene) if wants_sources else None
+    radius = grain_radius(scene.cell_size, scene.per_cell)
     if progress is None:
         progress = sys.stderr.isatty()
 
@@ -551,6 +644,7 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
         totals["resumed_at_frames"] = totals.get("resumed_at_frames", []) + [frame0]
         partial = ck.meta.get("partial_frame")      # stopped within frame frame0 + 1
         log_lines = _read_log(out, frame0)
+        force_rows = read_force_rows(out, frame0)
         _drop_frames_after(out, frame0)
     else:
         out.mkdir(parents=True, exist_ok=True)
@@ -564,6 +658,7 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
                                   "pressure": 0.0},
                   "resumed_at_frames": []}
         log_lines = []
+        force_rows = []
         partial = None
     (out / FRAMES_DIR).mkdir(parents=True, exist_ok=True)
 
@@ -605,9 +700,22 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
                 "overrides": list(scene.overrides), "totals": totals, **extra}
 
     def write_frame_files(k: int, fstats: FrameStats | None, frame_wall: float) -> None:
-        arrays = _frame_arrays(state, scene)
+        need_cells = scene.output.grid or any(f in GRID_FIELDS for f in scene.output.fields)
+        cells = cell_fields(model, state) if need_cells else None
+        arrays = _frame_arrays(state, scene, model, sources, cells)
+        if scene.output.forces:
+            arrays.update((fstats or FrameStats()).mean_forces(scene, model))
         write_frame(out, k, **arrays)
-        write_exports(out, k, formats, state.t, arrays["x"], arrays["v"], arrays["id"])
+        if scene.output.forces:
+            force_rows.extend(csv_rows(k, arrays, scene.dim))
+            write_forces_csv(out, scene.dim, force_rows)
+        if scene.output.grid:
+            write_grid(out, k, cells, model.grid.cell_size, state.t,
+                       [(i, times[i]) for i in range(k + 1)])
+        if set(formats) & {"ply", "vtk"}:
+            attributes = grain_attributes(arrays, radius,
+                                          state.source if state.source is not None else sources)
+            write_exports(out, k, formats, state.t, arrays["x"], arrays["v"], attributes)
         if "vtk" in formats:
             write_pvd(out, [(i, times[i]) for i in range(k + 1)])
         rec = (fstats or FrameStats()).record(k, state, frame_wall, wall_total())
@@ -670,6 +778,11 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
                 last_frame = k - 1
                 raise WriteError(_write_failure(exc, out, k - 1)) from None
             bar.on_frame(k, state.t)
+        if "usd" in formats:        # one stage for the run: written once, from the frames
+            try:
+                write_usd_run(out, scene, sources)
+            except OSError as exc:
+                raise WriteError(_write_failure(exc, out, last_frame)) from None
         status = "ok"
     except SimulationError as exc:
         status, error = "failed", str(exc)

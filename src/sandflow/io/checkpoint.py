@@ -46,10 +46,10 @@ CHECKPOINT_TYPES: dict[str, type] = {
 A checkpoint is data: a name outside this table is refused, never imported (issue 16)."""
 
 
-LATER_FIELDS = frozenset({"id", "emitted"})
-"""State fields added after format 2 (issue 17: particle ids, emitter counts): a checkpoint
-written without them restores their defaults (ids 0..N-1, no emitter counts), which is what the
-run that wrote it had."""
+LATER_FIELDS = frozenset({"id", "emitted", "source"})
+"""State fields added after format 2 (issue 17: particle ids, emitter counts; issue 18: grain
+sources): a checkpoint written without them restores their defaults (ids 0..N-1, no emitter
+counts, sources unknown), which is what the run that wrote it had."""
 
 
 class CheckpointError(ValueError):

@@ -90,6 +90,8 @@ class Seeding:
     per_axis: int = 2
     jitter: float = 0.25
     seed: int = 0
+    first_source: int = 0
+    """``State.source`` of the first emitter's grains (the number of [[sand]] entries)."""
 
     @property
     def spacing(self) -> float:
@@ -173,7 +175,7 @@ def emit(emitters, seeding: Seeding, state, t: float, blocked=None) -> int:
         v = np.broadcast_to(np.asarray(emitter.velocity, float), pts.shape).copy()
         m = np.full(len(pts), particle_mass(seeding.density, seeding.cell_size, d,
                                             seeding.per_axis))
-        state.append(pts, v, m)
+        state.append(pts, v, m, source=seeding.first_source + e)
         state.emitted[e] += len(pts)
         added += len(pts)
     return added

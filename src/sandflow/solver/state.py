@@ -56,7 +56,10 @@ class State:
     id: (N,) int64, a stable number per grain: 0..n-1 in seeding order at t = 0, and emitted
     grains (``emitters``) numbered on from the largest id so far; row i keeps its id for the whole
     run (no step reorders or removes particles). None (a State made without it) means 0..N-1.
-    emitted: (E,) int64, the grains each ``[[emitter]]`` has made so far (None: no emitters)."""
+    emitted: (E,) int64, the grains each ``[[emitter]]`` has made so far (None: no emitters).
+    source: (N,) int32, what made each grain: the index of its ``[[sand]]`` entry (scene order,
+    from 0), or for emitted grains the number of [[sand]] entries plus the emitter's index;
+    None when not known (a state from a checkpoint written before it)."""
 
     x: np.ndarray
     v: np.ndarray
@@ -70,20 +73,24 @@ class State:
     extras: dict = field(default_factory=dict)
     id: np.ndarray | None = None
     emitted: np.ndarray | None = None
+    source: np.ndarray | None = None
 
     def __post_init__(self):
         if self.id is None:
             self.id = np.arange(len(self.x), dtype=np.int64)
 
-    def append(self, x: np.ndarray, v: np.ndarray, m: np.ndarray) -> np.ndarray:
+    def append(self, x: np.ndarray, v: np.ndarray, m: np.ndarray, source: int = -1) -> np.ndarray:
         """Add particles (positions [m], velocities [m/s], masses [kg]) after the others, with
-        ids numbered on from the largest so far; returns their ids."""
+        ids numbered on from the largest so far and ``source`` (``State.source``; kept only if
+        the state tracks sources); returns their ids."""
         first = int(self.id.max()) + 1 if len(self.id) else 0
         ids = np.arange(first, first + len(x), dtype=np.int64)
         self.x = np.ascontiguousarray(np.concatenate([self.x, x]))
         self.v = np.ascontiguousarray(np.concatenate([self.v, v]))
         self.m = np.concatenate([self.m, m])
         self.id = np.concatenate([self.id, ids])
+        if self.source is not None:
+            self.source = np.concatenate([self.source, np.full(len(x), source, np.int32)])
         return ids
 
     @property
