@@ -15,7 +15,9 @@ import math
 
 import numpy as np
 
-from .common import column_heights, scene, simulate
+from sandflow.measures import surface_height
+
+from .common import scene, simulate
 from .framework import run_record
 
 CASE = "archimedes"
@@ -52,17 +54,10 @@ def _measure(ctx, dim, ratio, cell=None):
 
         def sample(model, state):
             body = state.bodies[0]
-            h = model.grid.cell_size
-            heights = column_heights(model, state)
-            c = (np.arange(heights.shape[0]) + 0.5) * h
-            if dim == 2:
-                far = np.abs(c - body.x[0]) > body.radius + far_cells * h
-            else:
-                X, Y = np.meshgrid(c, c, indexing="ij")
-                far = np.hypot(X - body.x[0], Y - body.x[1]) > body.radius + far_cells * h
+            surface = surface_height(model, state, body.x, body.radius,
+                                     far_cells * model.grid.cell_size)
             ts.append(float(state.t))
-            depth.append(float((heights[far].mean() - (body.x[-1] - body.radius))
-                               / (2.0 * body.radius)))
+            depth.append(float((surface - (body.x[-1] - body.radius)) / (2.0 * body.radius)))
         r = simulate(sc, sample_dt=0.05, on_sample=sample)
         t, dep = np.array(ts), np.array(depth)
         late = t >= 0.5 * sc.end

@@ -1,4 +1,5 @@
-"""Shared machinery of the validation cases: scenes, timed runs with a history, grid measures."""
+"""Shared machinery of the validation cases: scenes and timed runs with a history (the measures
+of a deposit, column heights, flank fits, are in sandflow.measures)."""
 from __future__ import annotations
 
 import math
@@ -11,7 +12,7 @@ import numpy as np
 from sandflow.scene import Scene, load_scene
 
 from sandflow.simulation import advance, build
-from sandflow.solver.step import Model, State, particles_to_grid
+from sandflow.solver.step import Model, State
 
 SCENES = Path(__file__).resolve().parent / "scenes"
 
@@ -81,17 +82,6 @@ def simulate(sc: Scene, sample_dt: float = 0.02, settle_speed: float | None = No
     wall = time.perf_counter() - t0
     return Run(model, state, wall, state.steps, np.array(ts), np.array(kes), np.array(vmaxs),
                np.array(v99s))
-
-
-def column_heights(model: Model, state: State) -> np.ndarray:
-    """phi-weighted height of sand above each column of cells [m] (2D: (nx,), 3D: (nx, ny))."""
-    phi = particles_to_grid(model, state).phi
-    return phi.sum(axis=-1) * model.grid.cell_size
-
-
-def cell_centres(model: Model, axis: int = 0) -> np.ndarray:
-    h = model.grid.cell_size
-    return (np.arange(model.grid.shape[axis]) + 0.5) * h
 
 
 def stop_time(t: np.ndarray, v: np.ndarray, threshold: float) -> float:

@@ -26,13 +26,14 @@ import numpy as np
 
 from sandflow.scene import parse_scene
 
+from sandflow.measures import cell_centres, column_heights, flank_fit
 from sandflow.simulation import advance, build
 
 from . import lube2005_collapse as lube
 from . import theory
-from .common import cell_centres, column_heights, scene, simulate
+from .common import scene, simulate
 from .framework import run_record
-from .repose import SETTLE_SPEED, flank_fit, wedge_angle
+from .repose import SETTLE_SPEED, wedge_angle
 
 CASE = "friction_diagnosis"
 SEEDS = (0, 1, 2)

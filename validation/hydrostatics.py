@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import column_heights, simulate, scene
+from sandflow.measures import column_heights
+
+from .common import simulate, scene
 from .framework import run_record
 
 CASE = "hydrostatics"

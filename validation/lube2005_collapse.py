@@ -19,7 +19,9 @@ import math
 
 import numpy as np
 
-from .common import cell_centres, column_heights, scene, simulate, stop_time
+from sandflow.measures import RUNOUT_FRACTION, deposit
+
+from .common import scene, simulate, stop_time
 from .framework import fmt, run_record
 
 CASE = "lube2005_collapse"
@@ -29,7 +31,6 @@ H = 0.01                       # 10 cells across the column
 COARSE_H = 0.02                # L0/h = 5, for a >= COARSE_MIN_A: the resolution comparison
 COARSE_MIN_A = 4.0
 SEEDS = (0, 1, 2)              # jitter seeds: one run's runout varies by tens of percent
-RUNOUT_FRACTION = 0.1          # deposit thinner than this fraction of a cell = beyond the front
 END_TAU = 10.0                 # run for END_TAU sqrt(H0/g) (or until settled)
 TOLERANCE = 0.2                # relative, for runout and final height
 TIME_TOLERANCE = 0.3
@@ -57,25 +58,6 @@ def lajeunesse_height(a):
 
 STOP_REF = 2.5 * math.sqrt(2.0)
 """Staron & Hinch 2005 (JFM 545): flow stops at t ~ 2.5 sqrt(2 H0/g), i.e. 3.5 sqrt(H0/g)."""
-
-
-def deposit(model, state):
-    """Runout (front of the contiguous deposit), its 99.9% particle quantile, and H_inf."""
-    h = model.grid.cell_size
-    x = cell_centres(model)
-    Hc = column_heights(model, state)
-    eps = RUNOUT_FRACTION * h
-    thin = np.nonzero(Hc < eps)[0]
-    if len(thin) == 0:
-        front = float(model.grid.size[0])
-    elif thin[0] == 0:
-        front = 0.0
-    else:
-        i = thin[0]
-        front = float(x[i - 1] + (Hc[i - 1] - eps) / (Hc[i - 1] - Hc[i]) * h)
-    return {"front": front, "q999": float(np.quantile(state.x[:, 0], 0.999)),
-            "farthest": float(state.x[:, 0].max()), "H_inf": float(Hc.max()),
-            "x": x, "H": Hc, "touches_wall": bool(Hc[-1] >= eps)}
 
 
 def collapse_scene(a, L0=L0, h=H, flip=None, per_cell=None, gravity=9.81, extra=()):

@@ -25,7 +25,10 @@ from sandflow.simulation import advance, build
 from sandflow.solver.state import State
 
 from . import theory
-from .common import cell_centres, column_heights, scene, simulate
+from sandflow.measures import (axis_and_diagonal_angles, axis_and_diagonal_fits, cell_centres,
+                               column_heights, flank_fit)
+
+from .common import scene, simulate
 from .framework import fmt, run_record
 
 CASE = "repose"
@@ -44,40 +47,6 @@ WEDGE_CREST = 0.2          # [m]
 WEDGE_MOVE = 1.0           # [cells] largest change of a column height that still counts as standing
 TOLERANCE_DEG = 2.0
 SEEDS = (0, 1, 2)          # jitter seeds of the PIC release runs (the angle varies by ~1 deg)
-
-
-# ---------------------------------------------------------------------------- measures
-
-def flank_fit(x, H, lo=0.2, hi=0.8):
-    """Slopes of the two flanks of a heap. Returns {"left", "right", "mean" [deg], "n_left",
-    "n_right", "lines": [(slope, intercept, x0, x1), ...]}; NaN where a flank has < 3 columns."""
-    Hs = np.convolve(H, np.ones(3) / 3, mode="same")
-    crest = int(np.argmax(Hs))
-    top = float(Hs[crest])
-    out = {"top": top, "lines": []}
-    for side, step in (("left", -1), ("right", 1)):
-        idx = []
-        i = crest
-        while 0 <= i < len(H) and H[i] >= lo * top:
-            if H[i] <= hi * top:
-                idx.append(i)
-            i += step
-        idx = np.array(sorted(idx), int)
-        # keep only the outer contiguous run (a dip in the plateau is not the flank)
-        if len(idx) >= 2:
-            breaks = np.nonzero(np.diff(idx) > 1)[0]
-            if len(breaks):
-                idx = idx[breaks[-1] + 1:] if step > 0 else idx[:breaks[0] + 1]
-        out[f"n_{side}"] = int(len(idx))
-        if len(idx) >= 3:
-            c = np.polyfit(x[idx], H[idx], 1)
-            out[side] = math.degrees(math.atan(abs(c[0])))
-            out["lines"].append((float(c[0]), float(c[1]), float(x[idx].min()), float(x[idx].max())))
-        else:
-            out[side] = float("nan")
-    out["mean"] = float(np.nanmean([out["left"], out["right"]])) if any(
-        np.isfinite([out["left"], out["right"]])) else float("nan")
-    return out
 
 
 # ---------------------------------------------------------------------------- release
@@ -274,20 +243,6 @@ def stress_use(ctx, alpha=0.5, t_flow=0.25):
 
 # ---------------------------------------------------------------------------- 3D
 
-def axis_and_diagonal_fits(Hxy, h):
-    """``flank_fit`` of a 3D deposit's column heights (square grid of cell size h) along the x
-    and y mid-lines ("x", "y") and the two diagonals ("diagonal", "anti-diagonal")."""
-    n = Hxy.shape[0]
-    c = n // 2
-    x = (np.arange(n) + 0.5) * h
-    s = (np.arange(n) + 0.5 - n / 2) * h * math.sqrt(2)
-    fits = {"x": flank_fit(x, Hxy[:, c - 1:c + 1].mean(axis=1)),
-            "y": flank_fit(x, Hxy[c - 1:c + 1, :].mean(axis=0))}
-    fits.update({"diagonal": flank_fit(s, np.diag(Hxy)),
-                 "anti-diagonal": flank_fit(s, np.diag(Hxy[:, ::-1]))})
-    return fits
-
-
 def release_3d(ctx, alpha, flip=0.0, seed=0, floor=0.8, yield_set="box"):
     """Coarse 3D release; flank slopes along the x and y mid-lines and the two diagonals.
     ``floor``: side of the square domain [m] (the scene's 0.8; the block stays in the middle)."""
@@ -309,10 +264,10 @@ def release_3d(ctx, alpha, flip=0.0, seed=0, floor=0.8, yield_set="box"):
         r = simulate(sc, sample_dt=0.05, settle_speed=SETTLE_SPEED, settle_time=0.3, min_time=0.5)
         Hxy = column_heights(r.model, r.state)
         fits = axis_and_diagonal_fits(Hxy, r.model.grid.cell_size)
+        axis_angle, diag_angle = axis_and_diagonal_angles(fits)
         return {"fits": {k: {"left": f["left"], "right": f["right"], "mean": f["mean"]}
                          for k, f in fits.items()},
-                "axis_angle": float(np.nanmean([fits["x"]["mean"], fits["y"]["mean"]])),
-                "diag_angle": float(np.nanmean([fits["diagonal"]["mean"], fits["anti-diagonal"]["mean"]])),
+                "axis_angle": axis_angle, "diag_angle": diag_angle,
                 "H": Hxy, "t_end": float(r.state.t), "_runs": [run_record(CASE, label, r)]}
 
     return ctx.measure(CASE, label, params, fn)

@@ -24,7 +24,9 @@ import math
 import numpy as np
 
 from . import repose
-from .common import column_heights, scene, simulate
+from sandflow.measures import axis_and_diagonal_fits, column_heights
+
+from .common import scene, simulate
 from .framework import run_record
 from sandflow.simulation import build
 from sandflow.solver.state import State
@@ -60,8 +62,7 @@ def turned_block(ctx, alpha, shape, h=0.02):
                       m=state.m[keep].copy())
         r = simulate(sc, sample_dt=0.05, settle_speed=repose.SETTLE_SPEED, settle_time=0.3,
                      min_time=0.5, model_state=(model, state))
-        fits = repose.axis_and_diagonal_fits(column_heights(r.model, r.state),
-                                             r.model.grid.cell_size)
+        fits = axis_and_diagonal_fits(column_heights(r.model, r.state), r.model.grid.cell_size)
         axes = [fits["x"]["mean"], fits["y"]["mean"]]
         diagonals = [fits["diagonal"]["mean"], fits["anti-diagonal"]["mean"]]
         return {"axes": float(np.nanmean(axes)), "diagonals": float(np.nanmean(diagonals)),

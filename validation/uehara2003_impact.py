@@ -35,7 +35,9 @@ import numpy as np
 from sandflow.solver.calibration import PILE_ANGLE_TABLE_3D
 from sandflow.solver.config import SolverSettings
 
-from .common import Run, column_heights, scene
+from sandflow.measures import column_heights, surface_height
+
+from .common import Run, scene
 from .framework import fmt, run_record
 
 CASE = "uehara2003_impact"
@@ -118,7 +120,8 @@ def impact(ctx, ratio, drop, D, h, width, bed, creep=False, seed=0):
         model, state = build(sc)
         R = 0.5 * D
         v0 = math.sqrt(2 * G * drop)
-        surface0 = _surface(model, state, state.bodies[0].x)
+        surface0 = surface_height(model, state, state.bodies[0].x, state.bodies[0].radius,
+                                  2 * model.grid.cell_size)
         t_contact = (v0 - v_start) / G              # ballistic over the gap
         ts, zb, vz, speed, off = [], [], [], [], []
 
@@ -169,18 +172,6 @@ def impact(ctx, ratio, drop, D, h, width, bed, creep=False, seed=0):
                 "_runs": [run_record(CASE, label, run)]}
 
     return ctx.measure(CASE, label, params, fn)
-
-
-def _surface(model, state, centre):
-    """Mean phi-weighted surface height [m] of the columns more than 2 cells from the sphere's
-    footprint (all of them at the start: the bed is flat)."""
-    Hc = column_heights(model, state)
-    h = model.grid.cell_size
-    c = (np.arange(Hc.shape[0]) + 0.5) * h
-    X, Y = np.meshgrid(c, (np.arange(Hc.shape[1]) + 0.5) * h, indexing="ij")
-    R = state.bodies[0].radius
-    far = np.hypot(X - centre[0], Y - centre[1]) > R + 2 * h
-    return float(Hc[far].mean())
 
 
 def _crater(model, state, centre, surface0, width):

@@ -23,7 +23,8 @@ import numpy as np
 sys.path.insert(0, ".")
 from sandflow.simulation import advance, build  # noqa: E402
 from sandflow.solver.state import State  # noqa: E402
-from validation.common import column_heights, scene  # noqa: E402
+from sandflow.measures import column_heights  # noqa: E402
+from validation.common import scene  # noqa: E402
 
 ALPHA = float(os.environ.get("ALPHA", "0.3"))
 BETAS = [float(b) for b in os.environ.get("BETAS", "20,24,28,32").split(",")]

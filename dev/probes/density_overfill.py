@@ -144,7 +144,8 @@ def collapse(a, n, flip=0.0):
 def hydro():
     """validation/hydrostatics.py's measures at 0.5 s, and the floor load / weight over every
     step of 0.3-0.5 s (mean, min, max): 2D and 3D columns alpha = 0, 2D wide layer alpha = 0.5."""
-    from validation.common import column_heights, scene
+    from sandflow.measures import column_heights
+    from validation.common import scene
     from sandflow.simulation import advance, build
     cases = [("hydrostatic_column_2d", [], "2D column alpha=0"),
              ("hydrostatic_column_3d", [], "3D column alpha=0"),

@@ -5,6 +5,7 @@
                         [--set output.KEY=VALUE ...]
     sandflow export DIR --format ply --format vtk
     sandflow preview DIR
+    sandflow measure DIR --measure NAME [--measure NAME ...]
 
 Exit status: 0 success, 2 bad scene, arguments or run folder (one line on stderr naming the
 key, the value and what is allowed), 3 the simulation failed (e.g. NaN; frames so far are
@@ -71,6 +72,12 @@ def _parser() -> argparse.ArgumentParser:
 
     p_prev = sub.add_parser("preview", help=f"write DIR/{PREVIEW_NAME} from a run's frames")
     p_prev.add_argument("dir", type=Path)
+
+    p_measure = sub.add_parser("measure", help="measures of a finished run (sandflow.measures)")
+    p_measure.add_argument("dir", type=Path)
+    p_measure.add_argument("--measure", dest="measures", action="append", required=True,
+                           metavar="NAME", help="runout, pile_angle, final_height, settled, "
+                                                "body_depth, mass_kept (repeatable)")
     return parser
 
 
@@ -114,6 +121,8 @@ def main(argv=None) -> int:
             return _export(args)
         if args.command == "preview":
             return _preview(args)
+        if args.command == "measure":
+            return _measure(args)
     except UsageError as exc:
         _err(exc)
         return 2
@@ -205,6 +214,19 @@ def _preview(args) -> int:
         _err(exc)
         return 2
     print(f"sandflow: preview written to {path}")
+    return 0
+
+
+def _measure(args) -> int:
+    from .io.frames import RunError
+    from .measures import MEASURES, measure
+    try:
+        values = measure(args.dir, args.measures)
+    except RunError as exc:
+        _err(exc)
+        return 2
+    for name, value in values.items():
+        print(f"{name} = {value:.6g} {MEASURES[name].unit}".rstrip())
     return 0
 
 

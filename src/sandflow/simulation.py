@@ -38,14 +38,21 @@ from .scene import Scene, SceneError
 from .solver.step import Model, State, StepStats, step, time_step
 
 
-def build(scene: Scene) -> tuple[Model, State]:
-    """The model and the initial state of a scene (deterministic for a given seed)."""
+def model_of(scene: Scene) -> Model:
+    """The static part of a scene: grid, material, solver settings, gravity, colliders."""
     h = scene.cell_size
     grid = Grid(tuple(round(c / h) for c in scene.size), h)
     static = tuple(c for c in scene.colliders if isinstance(c, BoxCollider))
     movers = tuple(c for c in scene.colliders if isinstance(c, MovingCollider))
-    model = Model(grid=grid, material=scene.material, settings=scene.settings,
-                  gravity=scene.gravity, colliders=static, movers=movers)
+    return Model(grid=grid, material=scene.material, settings=scene.settings,
+                 gravity=scene.gravity, colliders=static, movers=movers)
+
+
+def build(scene: Scene) -> tuple[Model, State]:
+    """The model and the initial state of a scene (deterministic for a given seed)."""
+    h = scene.cell_size
+    model = model_of(scene)
+    grid = model.grid
     rng = np.random.default_rng(scene.seed)
     xs, vs = [], []
     for block in scene.sand:

@@ -4,7 +4,7 @@ import numpy as np
 from sandflow.scene import parse_scene
 
 from sandflow.simulation import advance, build
-from sandflow.solver.step import particles_to_grid
+from sandflow.measures import column_heights  # noqa: F401  (the tests take it from here)
 
 
 def make(size, h, sand, alpha=0.5, solver=None, particles=None, gravity=None, end=1.0,
@@ -20,12 +20,6 @@ def make(size, h, sand, alpha=0.5, solver=None, particles=None, gravity=None, en
     data = {"domain": dom, "material": material, "time": {"end": end},
             "sand": sand, "solver": solver or {}, "particles": particles or {}}
     return build(parse_scene(data))
-
-
-def column_heights(model, state):
-    """Height of the sand surface above each column of cells (phi-weighted)."""
-    phi = particles_to_grid(model, state).phi
-    return phi.sum(axis=-1) * model.grid.cell_size
 
 
 def run_to(model, state, t_end, on_step=None):
