@@ -6,12 +6,16 @@
     sandflow export DIR --format ply --format vtk
     sandflow preview DIR
     sandflow measure DIR --measure NAME [--measure NAME ...]
+    sandflow sweep SCENE.toml --out DIR --set KEY=A,B,C --set KEY=START:STOP [--measure NAME ...]
+                   [--workers N | --scheduler tcp://HOST:PORT] [--resume] [--quiet]
 
 Exit status: 0 success, 2 bad scene, arguments or run folder (one line on stderr naming the
 key, the value and what is allowed), 3 the simulation failed (e.g. NaN; frames so far are
 kept; also a run-folder write that failed, e.g. a full disk), 130 interrupted (SIGINT or SIGTERM
 stop the run at the end of its current step and write a checkpoint there; a second signal stops
 at once; continue with --resume). A folder another run writes into is refused (exit 2).
+sweep: 0 every case finished, 1 some failed (each named, with its exit status and error, on
+stdout and in its row of the table), 2 a bad scene file, --set or --measure, 130 interrupted.
 """
 from __future__ import annotations
 
@@ -20,7 +24,8 @@ import signal
 import sys
 from pathlib import Path
 
-from .io.folder import IMAGE_SUFFIX, MOVIE_NAME, PREVIEW_NAME, RENDER_DIR
+from .io.folder import (IMAGE_SUFFIX, MOVIE_NAME, PREVIEW_NAME, RENDER_DIR, SWEEP_CSV_NAME,
+                        SWEEP_JSON_NAME)
 
 
 class UsageError(Exception):
@@ -78,7 +83,35 @@ def _parser() -> argparse.ArgumentParser:
     p_measure.add_argument("--measure", dest="measures", action="append", required=True,
                            metavar="NAME", help="runout, pile_angle, final_height, settled, "
                                                 "body_depth, mass_kept (repeatable)")
+
+    p_sweep = sub.add_parser("sweep", help="run a scene for every combination of --set values "
+                                           "on Dask (a LocalCluster or --scheduler)")
+    p_sweep.add_argument("scene", type=Path)
+    p_sweep.add_argument("--out", type=Path, required=True,
+                         help=f"sweep folder: a run folder per case, {SWEEP_CSV_NAME} and "
+                              f"{SWEEP_JSON_NAME}")
+    _add_cases_arguments(p_sweep)
+    p_sweep.add_argument("--set", dest="sets", action="append", default=[],
+                         metavar="KEY=VALUES",
+                         help="a scene key and its values: a list A,B,C, an integer range "
+                              "START:STOP (STOP excluded) or one value as for run (repeatable; "
+                              "the sweep runs the cartesian product)")
+    p_sweep.add_argument("--resume", action="store_true",
+                         help="skip the cases finished in --out, continue the stopped ones "
+                              "from their checkpoints")
     return parser
+
+
+def _add_cases_arguments(p) -> None:
+    """The options of the commands that run cases on Dask: --measure, --workers, --scheduler,
+    --quiet."""
+    p.add_argument("--measure", dest="measures", action="append", default=[], metavar="NAME",
+                   help="a measure of each case (sandflow measure's names; repeatable)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="worker processes of the LocalCluster (default: one per core)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run on this running Dask scheduler instead of a LocalCluster")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _size(text: str | None):
@@ -123,6 +156,8 @@ def main(argv=None) -> int:
             return _preview(args)
         if args.command == "measure":
             return _measure(args)
+        if args.command == "sweep":
+            return _sweep(args)
     except UsageError as exc:
         _err(exc)
         return 2
@@ -134,7 +169,7 @@ def _run(args) -> int:
 
     from .scene import SceneError, load_scene
     from .simulation import (Interrupted, ResourceError, ResumeError, RunFolderError,
-                             SimulationError, WriteError, run)
+                             SimulationError, WriteError, exit_status, run)
     stop = threading.Event()
     previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     _stop_at_step_end(stop)
@@ -143,18 +178,11 @@ def _run(args) -> int:
         scene = load_scene(args.scene, args.overrides)
         summary = run(scene, args.out, progress=False if args.quiet else None,
                       resume=args.resume, scene_file=args.scene, stop=stop, force=args.force)
-    except SceneError as exc:
-        _err(f"scene error: {exc}")
-        return 2
-    except (ResumeError, RunFolderError, ResourceError) as exc:
-        _err(exc)
-        return 2
-    except SimulationError as exc:
-        _err(f"simulation failed: {exc}; frames so far kept in {args.out}")
-        return 3
-    except WriteError as exc:
-        _err(exc)
-        return 3
+    except (SceneError, ResumeError, RunFolderError, ResourceError, SimulationError,
+            WriteError) as exc:
+        code, message = exit_status(exc, args.out)
+        _err(message)
+        return code
     except Interrupted as exc:
         _err(f"interrupted, {exc}: checkpoint written, frames so far kept in {args.out}; "
              + resume_hint)
@@ -228,6 +256,45 @@ def _measure(args) -> int:
     for name, value in values.items():
         print(f"{name} = {value:.6g} {MEASURES[name].unit}".rstrip())
     return 0
+
+
+def _dask_options(args) -> None:
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be >= 1")
+    if args.workers is not None and args.scheduler:
+        raise UsageError("--workers and --scheduler: give one (a running cluster has its own "
+                         "workers)")
+    try:
+        import dask  # noqa: F401
+        import distributed  # noqa: F401
+    except ImportError:
+        raise UsageError("sweeps need Dask: pip install 'sandflow[sweep]'") from None
+
+
+def _sweep(args) -> int:
+    from .io.frames import RunError
+    from .scene import SceneError
+    from .sweep.cases import SweepError
+    from .sweep.runner import sweep
+    _dask_options(args)
+    try:
+        result = sweep(args.scene, args.out, sets=args.sets, measures=args.measures,
+                       workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                       progress=False if args.quiet else None)
+    except SceneError as exc:
+        _err(f"scene error: {exc}")
+        return 2
+    except (SweepError, RunError) as exc:
+        _err(exc)
+        return 2
+    except OSError as exc:
+        _err(f"cannot reach the cluster or write {args.out}: {exc}")
+        return 2
+    except KeyboardInterrupt:
+        _err(f"sweep interrupted; finished cases and checkpoints kept in {args.out}; continue "
+             f"with --resume")
+        return 130
+    return 0 if result.ok else 1
 
 
 if __name__ == "__main__":

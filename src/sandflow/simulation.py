@@ -112,6 +112,22 @@ class Interrupted(KeyboardInterrupt):
         self.t, self.steps = t, steps
 
 
+def exit_status(exc: BaseException, out_dir) -> tuple[int, str] | None:
+    """The command line's exit status and one-line message (without the program's name) for
+    an exception that loading a scene or ``run`` raised into ``out_dir``: 2 a bad scene, a run
+    folder refused or in use, a resume impossible, a scene too large; 3 the simulation failed
+    or a write failed. None for any other exception (interrupts included)."""
+    if isinstance(exc, SceneError):
+        return 2, f"scene error: {exc}"
+    if isinstance(exc, (ResumeError, RunFolderError, ResourceError)):
+        return 2, str(exc)
+    if isinstance(exc, SimulationError):
+        return 3, f"simulation failed: {exc}; frames so far kept in {out_dir}"
+    if isinstance(exc, WriteError):
+        return 3, str(exc)
+    return None
+
+
 def _frame_arrays(state: State, scene: Scene | None = None) -> dict:
     out = {"t": np.float64(state.t), "x": state.x.astype(np.float32),
            "v": state.v.astype(np.float32)}

@@ -14,11 +14,12 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / "src" / "sandflow"
 
-LAYERS = {"solver": 0, "scene": 1, "io": 2, "simulation": 3, "view": 3, "measures": 4, "cli": 5}
+LAYERS = {"solver": 0, "scene": 1, "io": 2, "simulation": 3, "view": 3, "measures": 4, "sweep": 5,
+          "cli": 6}
 """The floors of the house, each importing only from lower floors or its own subpackage: the
 method (``solver/``: physics, solvers and their data; no disk, no TOML), the scene format, the
 run folder (``io/``), the run itself and the pictures (``view/``), the measures of a run, the
-command line."""
+sweeps of many runs on Dask (``sweep/``), the command line."""
 
 
 def _modules() -> list[str]:

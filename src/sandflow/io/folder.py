@@ -49,6 +49,13 @@ LOCK_NAME = ".sandflow.lock"
 RUN_MARKERS = (SUMMARY_NAME, CHECKPOINT_NAME, FRAMES_DIR, LOCK_NAME)
 """What makes a folder a sandflow run folder: ``--out`` on a non-empty folder holding none of
 these is refused (it is someone else's folder)."""
+SWEEP_CSV_NAME = "sweep.csv"
+"""SWEEP/sweep.csv: ``sandflow sweep``'s table, one row per case (the case folders beside it)."""
+SWEEP_JSON_NAME = "sweep.json"
+"""SWEEP/sweep.json: the same table as JSON, with the sweep's command and parameters."""
+SWEEP_STATE_DIR = ".sweep"
+"""SWEEP/.sweep/: one small file per case naming the sweep that last started it (a case that
+finds its own sweep's name there is a retry after a lost worker, and resumes)."""
 TMP_PATTERN = ".*.tmp"
 """Glob of the temporary files (``temporary_path``) a stopped write leaves behind."""
 
