@@ -8,6 +8,9 @@
     sandflow measure DIR --measure NAME [--measure NAME ...]
     sandflow sweep SCENE.toml --out DIR --set KEY=A,B,C --set KEY=START:STOP [--measure NAME ...]
                    [--workers N | --scheduler tcp://HOST:PORT] [--resume] [--quiet]
+    sandflow calibrate SCENE.toml --param KEY --range LO,HI --target MEASURE=VALUE [--tol T]
+                       [--per-round N] [--rounds N] [--out DIR] [--set KEY=VALUE ...]
+                       [--workers N | --scheduler tcp://HOST:PORT] [--quiet]
 
 Exit status: 0 success, 2 bad scene, arguments or run folder (one line on stderr naming the
 key, the value and what is allowed), 3 the simulation failed (e.g. NaN; frames so far are
@@ -16,16 +19,19 @@ stop the run at the end of its current step and write a checkpoint there; a seco
 at once; continue with --resume). A folder another run writes into is refused (exit 2).
 sweep: 0 every case finished, 1 some failed (each named, with its exit status and error, on
 stdout and in its row of the table), 2 a bad scene file, --set or --measure, 130 interrupted.
+calibrate: 0 converged, 1 not converged or the target not bracketed (the closest run is
+printed), 2 bad arguments or scene file, 130 interrupted.
 """
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 from pathlib import Path
 
-from .io.folder import (IMAGE_SUFFIX, MOVIE_NAME, PREVIEW_NAME, RENDER_DIR, SWEEP_CSV_NAME,
-                        SWEEP_JSON_NAME)
+from .io.folder import (CALIBRATION_JSON_NAME, IMAGE_SUFFIX, MOVIE_NAME, PREVIEW_NAME,
+                        RENDER_DIR, SWEEP_CSV_NAME, SWEEP_JSON_NAME)
 
 
 class UsageError(Exception):
@@ -99,14 +105,38 @@ def _parser() -> argparse.ArgumentParser:
     p_sweep.add_argument("--resume", action="store_true",
                          help="skip the cases finished in --out, continue the stopped ones "
                               "from their checkpoints")
+
+    p_cal = sub.add_parser("calibrate", help="find the value of a scene key whose run measures "
+                                             "a target (parallel rounds on Dask)")
+    p_cal.add_argument("scene", type=Path)
+    p_cal.add_argument("--param", required=True, metavar="KEY",
+                       help="the scene key to calibrate, e.g. material.alpha")
+    p_cal.add_argument("--range", dest="range_", required=True, metavar="LO,HI",
+                       help="where to look, e.g. 0.2,1.0")
+    p_cal.add_argument("--target", required=True, metavar="NAME=VALUE",
+                       help="a measure and the value it must reach, e.g. pile_angle=32")
+    p_cal.add_argument("--tol", type=float,
+                       help="how close the measure must come (default 1%% of the target)")
+    p_cal.add_argument("--per-round", type=int, default=3, metavar="N",
+                       help="runs per round, in parallel (default 3)")
+    p_cal.add_argument("--rounds", type=int, default=6, metavar="N",
+                       help="at most this many rounds (default 6)")
+    p_cal.add_argument("--out", type=Path,
+                       help=f"calibration folder: the rounds' sweeps and "
+                            f"{CALIBRATION_JSON_NAME} (default runs/calibrate_SCENE)")
+    p_cal.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                       help="a fixed override of every run, as for run (repeatable)")
+    _add_cases_arguments(p_cal, measures=False)
     return parser
 
 
-def _add_cases_arguments(p) -> None:
+def _add_cases_arguments(p, measures: bool = True) -> None:
     """The options of the commands that run cases on Dask: --measure, --workers, --scheduler,
     --quiet."""
-    p.add_argument("--measure", dest="measures", action="append", default=[], metavar="NAME",
-                   help="a measure of each case (sandflow measure's names; repeatable)")
+    if measures:
+        p.add_argument("--measure", dest="measures", action="append", default=[],
+                       metavar="NAME",
+                       help="a measure of each case (sandflow measure's names; repeatable)")
     p.add_argument("--workers", type=int, metavar="N",
                    help="worker processes of the LocalCluster (default: one per core)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
@@ -158,6 +188,8 @@ def main(argv=None) -> int:
             return _measure(args)
         if args.command == "sweep":
             return _sweep(args)
+        if args.command == "calibrate":
+            return _calibrate(args)
     except UsageError as exc:
         _err(exc)
         return 2
@@ -271,30 +303,93 @@ def _dask_options(args) -> None:
         raise UsageError("sweeps need Dask: pip install 'sandflow[sweep]'") from None
 
 
-def _sweep(args) -> int:
+class _Failed(Exception):
+    """A Dask command that could not start or was interrupted: its exit status."""
+
+    def __init__(self, code: int):
+        super().__init__(code)
+        self.code = code
+
+
+def _on_dask(out, stopped: str, call):
+    """``call()``, with the errors of a sweep or calibration before its cases run (a bad
+    scene file, --set or --measure; an unreachable cluster) and an interrupt turned into one
+    line on stderr and _Failed with the exit status (2, 130). ``stopped``: the line for an
+    interrupt, with ``{out}``."""
     from .io.frames import RunError
     from .scene import SceneError
     from .sweep.cases import SweepError
+    try:
+        return call()
+    except SceneError as exc:
+        _err(f"scene error: {exc}")
+        raise _Failed(2) from None
+    except (SweepError, RunError) as exc:
+        _err(exc)
+        raise _Failed(2) from None
+    except OSError as exc:
+        _err(f"cannot reach the cluster or write {out}: {exc}")
+        raise _Failed(2) from None
+    except KeyboardInterrupt:
+        _err(stopped.format(out=out))
+        raise _Failed(130) from None
+
+
+def _sweep(args) -> int:
     from .sweep.runner import sweep
     _dask_options(args)
     try:
-        result = sweep(args.scene, args.out, sets=args.sets, measures=args.measures,
-                       workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                       progress=False if args.quiet else None)
-    except SceneError as exc:
-        _err(f"scene error: {exc}")
-        return 2
-    except (SweepError, RunError) as exc:
-        _err(exc)
-        return 2
-    except OSError as exc:
-        _err(f"cannot reach the cluster or write {args.out}: {exc}")
-        return 2
-    except KeyboardInterrupt:
-        _err(f"sweep interrupted; finished cases and checkpoints kept in {args.out}; continue "
-             f"with --resume")
-        return 130
+        result = _on_dask(args.out, "sweep interrupted: finished cases and checkpoints kept in "
+                                    "{out}; continue with --resume",
+                          lambda: sweep(args.scene, args.out, sets=args.sets,
+                                        measures=args.measures, workers=args.workers,
+                                        scheduler=args.scheduler, resume=args.resume,
+                                        progress=False if args.quiet else None))
+    except _Failed as exc:
+        return exc.code
     return 0 if result.ok else 1
+
+
+def _numbers(option: str, text: str, n: int) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != n or not all(math.isfinite(v) for v in values):
+        raise UsageError(f"{option} {text!r}: must be {n} number{'s' if n > 1 else ''}"
+                         + (" separated by a comma, e.g. 0.2,1.0" if n > 1 else ""))
+    return values
+
+
+def _calibrate(args) -> int:
+    from .sweep.calibrate import calibrate
+    lo, hi = _numbers("--range", args.range_, 2)
+    name, sep, value = args.target.partition("=")
+    if not sep:
+        raise UsageError(f"--target {args.target!r}: must be NAME=VALUE, e.g. pile_angle=32")
+    (target,) = _numbers("--target", value, 1)
+    _dask_options(args)
+    out = args.out or Path("runs") / f"calibrate_{args.scene.stem}"
+    try:
+        cal = _on_dask(out, "calibration interrupted: the rounds' cases kept in {out}",
+                       lambda: calibrate(args.scene, out, args.param, lo, hi, name.strip(),
+                                         target, tol=args.tol, per_round=args.per_round,
+                                         rounds=args.rounds, sets=args.sets,
+                                         workers=args.workers, scheduler=args.scheduler,
+                                         progress=False if args.quiet else None))
+    except _Failed as exc:
+        return exc.code
+    cases = ", ".join(f"{e.case} ({'%.5g' % e.measured if e.measured is not None else e.status})"
+                      for e in cal.evaluations)
+    print(f"sandflow calibrate: ran {len(cal.evaluations)} cases: {cases}")
+    if cal.value is None:
+        _err(f"calibration failed: {cal.reason}")
+        return 1
+    verdict = "converged" if cal.converged else f"not converged ({cal.reason})"
+    print(f"sandflow calibrate: {cal.param} = {cal.value:.6g} gives {cal.measure} = "
+          f"{cal.measured:.6g} (target {cal.target:g} +- {cal.tol:g}): {verdict} -> "
+          f"{out / CALIBRATION_JSON_NAME}")
+    return 0 if cal.converged else 1
 
 
 if __name__ == "__main__":

@@ -2,7 +2,8 @@
 on a LocalCluster and on an external scheduler with two workers started here as subprocesses
 give frames bitwise equal to the same cases run one by one with ``sandflow run``; a worker
 SIGKILLed in the middle of a case costs nothing (Dask reschedules the case, which resumes from
-its checkpoint); a failing case is a row with its exit status and the sweep exits non-zero."""
+its checkpoint); a failing case is a row with its exit status and the sweep exits non-zero;
+``sandflow calibrate`` on the same cluster finds the end time of a free fall."""
 import csv
 import json
 import os
@@ -18,7 +19,8 @@ import pytest
 pytest.importorskip("distributed")
 
 from sandflow import cli                                        # noqa: E402
-from sandflow.io.folder import SWEEP_CSV_NAME, SWEEP_JSON_NAME, frame_path  # noqa: E402
+from sandflow.io.folder import (CALIBRATION_JSON_NAME, SWEEP_CSV_NAME, SWEEP_JSON_NAME,  # noqa: E402
+                                frame_path, summary_path)
 from sandflow.io.frames import list_frames, read_frame, read_summary  # noqa: E402
 from sandflow.measures import measure                           # noqa: E402
 from sandflow.sweep.cases import expand                         # noqa: E402
@@ -161,6 +163,44 @@ def test_the_same_sweep_on_an_external_scheduler_and_resume(scene_file, referenc
     assert_sweep_equals(out, reference, statuses=("done",))
     assert stamps == [frame_path(out / c.name, FRAMES - 1).stat().st_mtime_ns
                       for c in reference[1]]
+
+
+FALL = """
+[domain]
+size = [0.2, 0.4]
+cell_size = 0.02
+
+[time]
+end = 0.1
+fps = 20
+
+[[sand]]
+shape = "box"
+min = [0.06, 0.3]
+max = [0.14, 0.38]
+"""
+
+
+def test_calibrate_recovers_the_time_of_a_free_fall(external, tmp_path, capsys):
+    # a block in free fall (exact in the method): its largest speed is g t, so calibrating
+    # [time] end for settled = 1 m/s must give 1 / 9.81 s
+    address, _ = external
+    scene = tmp_path / "fall.toml"
+    scene.write_text(FALL)
+    out = tmp_path / "cal"
+    assert cli.main(["calibrate", str(scene), "--param", "time.end", "--range", "0.05,0.2",
+                     "--target", "settled=1.0", "--tol", "0.005", "--out", str(out),
+                     "--scheduler", address, "--quiet"]) == 0
+    said = capsys.readouterr().out
+    data = json.loads((out / CALIBRATION_JSON_NAME).read_text())
+    assert data["converged"] and abs(data["measured"] - 1.0) <= 0.005
+    assert abs(data["value"] - 1.0 / 9.81) <= 0.005 / 9.81 + 1e-6
+    assert f"time.end = {data['value']:.6g} gives settled = " in said
+    assert f"ran {len(data['evaluations'])} cases: round1/end=0.05" in said
+    first = data["evaluations"][0]
+    assert first["case"] == "round1/end=0.05" and summary_path(out / first["case"]).exists()
+    assert measure(out / data["evaluations"][-1]["case"], ["settled"])["settled"] == \
+        data["evaluations"][-1]["measured"]
 
 
 def test_a_worker_killed_mid_case_loses_nothing(scene_file, reference, external, tmp_path):

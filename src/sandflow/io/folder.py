@@ -53,6 +53,9 @@ SWEEP_CSV_NAME = "sweep.csv"
 """SWEEP/sweep.csv: ``sandflow sweep``'s table, one row per case (the case folders beside it)."""
 SWEEP_JSON_NAME = "sweep.json"
 """SWEEP/sweep.json: the same table as JSON, with the sweep's command and parameters."""
+CALIBRATION_JSON_NAME = "calibration.json"
+"""CALIBRATE/calibration.json: ``sandflow calibrate``'s result and every case it ran (the
+rounds' sweep folders beside it)."""
 SWEEP_STATE_DIR = ".sweep"
 """SWEEP/.sweep/: one small file per case naming the sweep that last started it (a case that
 finds its own sweep's name there is a retry after a lost worker, and resumes)."""

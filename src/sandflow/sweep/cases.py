@@ -82,7 +82,7 @@ class Case:
         return {"case": self.name, "overrides": list(self.overrides), **self.values}
 
 
-def _label(text: str) -> str:
+def label(text: str) -> str:
     """``text`` with every character other than letters, digits and ``.+-=`` made ``-``."""
     return re.sub(r"[^A-Za-z0-9.+\-=]+", "-", text).strip("-") or "-"
 
@@ -105,7 +105,7 @@ def expand(sets) -> tuple[list[Case], list[str]]:
     cases, seen = [], {}
     for combo in itertools.product(*(vals for _, vals in parsed)):
         values = {k: v for k, v in zip(keys, combo) if k in varied}
-        name = "_".join(_label(f"{short[k]}={v}") for k, v in values.items()) or "case"
+        name = "_".join(label(f"{short[k]}={v}") for k, v in values.items()) or "case"
         n = seen.get(name, 0)
         seen[name] = n + 1
         if n:
