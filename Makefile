@@ -25,7 +25,8 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q tests
 
 # slow (about an hour on 2 cores): writes docs/validation/README.md and its plots;
-# e.g. make validate VALIDATE_ARGS="--quick" or VALIDATE_ARGS="--only repose --reuse"
+# e.g. make validate VALIDATE_ARGS="--quick" or VALIDATE_ARGS="--only repose --reuse";
+# VALIDATE_ARGS="--workers 2" runs the cases in parallel on Dask (or --scheduler tcp://HOST:8786)
 validate: $(STAMP)
 	$(BIN)/python -m validation.run_all $(VALIDATE_ARGS)
 
