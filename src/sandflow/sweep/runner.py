@@ -57,8 +57,13 @@ def run_case(scene_file: str, overrides: list[str], case_dir: str, state_file: s
     and more after a lost worker) and the worker's host and process id."""
     t0 = time.perf_counter()
     out, state = Path(case_dir), Path(state_file)
-    retry = state.exists() and state.read_text().split("\n")[0] == sweep_id
-    attempts = (int(state.read_text().split("\n")[1]) + 1) if retry else 1
+    try:
+        started, before = state.read_text().split("\n")[:2]
+        retry, attempts = started == sweep_id, int(before) + 1
+    except (OSError, ValueError):           # not started yet, or a file of another format
+        retry = False
+    if not retry:
+        attempts = 1
     state.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(state, f"{sweep_id}\n{attempts}\n".encode())
     row = {"status": FAILED, "exit_code": 1, "error": "", "wall_time": None, "particles": None,
