@@ -44,8 +44,9 @@ from .solver.fields import cell_fields, grain_fields
 from .io.grains import FIELDS as GRID_FIELDS, grain_attributes, grain_radius
 
 
-def build(scene: Scene) -> tuple[Model, State]:
-    """The model and the initial state of a scene (deterministic for a given seed)."""
+def model_of(scene: Scene) -> Model:
+    """The static part of a scene: grid, material, solver settings, gravity, colliders,
+    emitters (with the seeding rule their grains follow) and the force recording."""
     h = scene.cell_size
     grid = Grid(tuple(round(c / h) for c in scene.size), h)
     static = tuple(c for c in scene.colliders if isinstance(c, BoxCollider))
@@ -53,17 +54,25 @@ def build(scene: Scene) -> tuple[Model, State]:
     emitters = tuple(scene.emitters)
     seeding = Seeding(h, scene.material.density, scene.per_cell, scene.jitter, scene.seed,
                       first_source=len(scene.sand))
-    model = Model(grid=grid, material=scene.material, settings=scene.settings,
-                  gravity=scene.gravity, colliders=static, movers=movers, emitters=emitters,
-                  seeding=seeding if emitters else None, record_forces=scene.output.forces)
-    for k, emitter in enumerate(emitters):
+    return Model(grid=grid, material=scene.material, settings=scene.settings,
+                 gravity=scene.gravity, colliders=static, movers=movers, emitters=emitters,
+                 seeding=seeding if emitters else None, record_forces=scene.output.forces)
+
+
+def build(scene: Scene) -> tuple[Model, State]:
+    """The model and the initial state of a scene (deterministic for a given seed)."""
+    h = scene.cell_size
+    model = model_of(scene)
+    grid = model.grid
+    seeding = model.seeding
+    for k, emitter in enumerate(model.emitters):
         if emitter.rate > 0 and len(emitter.sites(seeding.spacing)) == 0:
             raise SceneError(f"[[emitter]] #{k + 1}: its region holds no seeding site at this "
                              f"cell_size (sites every {seeding.spacing:g} m); make it larger")
     x, v, source = seed_grains(scene, grid, model.colliders, model.kinematic_bodies(0.0, 0.0))
     bodies = [b.copy() for b in scene.bodies]
     m = np.full(len(x), particle_mass(scene.material.density, h, grid.dim, scene.per_cell))
-    emitted = np.zeros(len(emitters), np.int64) if emitters else None
+    emitted = np.zeros(len(model.emitters), np.int64) if model.emitters else None
     return model, State(x=np.ascontiguousarray(x), v=np.ascontiguousarray(v), m=m, bodies=bodies,
                         emitted=emitted, source=source)
 
@@ -143,6 +152,22 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, t: float, steps: int):
         super().__init__(f"stopped at t = {t:.6g} s (step {steps})")
         self.t, self.steps = t, steps
+
+
+def exit_status(exc: BaseException, out_dir) -> tuple[int, str] | None:
+    """The command line's exit status and one-line message (without the program's name) for
+    an exception that loading a scene or ``run`` raised into ``out_dir``: 2 a bad scene, a run
+    folder refused or in use, a resume impossible, a scene too large; 3 the simulation failed
+    or a write failed. None for any other exception (interrupts included)."""
+    if isinstance(exc, SceneError):
+        return 2, f"scene error: {exc}"
+    if isinstance(exc, (ResumeError, RunFolderError, ResourceError)):
+        return 2, str(exc)
+    if isinstance(exc, SimulationError):
+        return 3, f"simulation failed: {exc}; frames so far kept in {out_dir}"
+    if isinstance(exc, WriteError):
+        return 3, str(exc)
+    return None
 
 
 def _frame_arrays(state: State, scene: Scene | None = None, model: Model | None = None,
