@@ -124,12 +124,14 @@ def load_scene(path: str | Path, overrides=None) -> Scene:
     except RecursionError:
         raise SceneError(f"{path}: nested too deeply to be a scene") from None
     overrides = tuple(overrides or ())
-    scene = parse_scene(apply_overrides(data, overrides))
+    scene = parse_scene(apply_overrides(data, overrides), base=path.parent)
     scene.overrides = overrides
     return scene
 
 
-def parse_scene(data: dict) -> Scene:
+def parse_scene(data: dict, base: str | Path | None = None) -> Scene:
+    """Validate scene data (a parsed TOML file) into a ``Scene``; ``base``: the folder that
+    relative mesh ``file`` paths start from (the scene file's; default the working folder)."""
     _check_keys("", data, {"version", "domain", "material", "time", "particles", "solver",
                            "sand", "collider", "body", "output"})
     version = data.get("version", SCHEMA_VERSION)
@@ -202,10 +204,12 @@ def parse_scene(data: dict) -> Scene:
     jitter = float(_number("particles", "jitter", par.get("jitter", 0.25), low=0, high=1))
     seed = int(_number("particles", "seed", par.get("seed", 0), low=0, integer=True))
 
-    sand = [_parse_sand(i, item, size) for i, item in enumerate(_array(data, "sand"))]
+    sand = [_parse_shape_sand(i, item, size, h, base) if item.get("shape") in SHAPE_NAMES
+            else _parse_sand(i, item, size) for i, item in enumerate(_array(data, "sand"))]
     if not sand:
         raise SceneError("no [[sand]] block: a scene needs at least one")
-    colliders = [_parse_collider(i, item, size, end)
+    colliders = [_parse_shape_collider(i, item, size, end, h, base)
+                 if item.get("shape") in SHAPE_NAMES else _parse_collider(i, item, size, end)
                  for i, item in enumerate(_array(data, "collider"))]
     bodies = [_parse_body(i, item, size, density) for i, item in enumerate(_array(data, "body"))]
     output = parse_output(_table(data, "output"), dim)
@@ -290,7 +294,8 @@ def _parse_sand(i, item, size):
         _inside(table, "center", tuple(np.add(c, r)), size)
         out = {"shape": Shape.SPHERE, "center": c, "radius": r}
     else:
-        raise SceneError(f"{table} shape = {shape!r}: must be \"box\" or \"sphere\"")
+        raise SceneError(f"{table} shape = {shape!r}: must be \"box\", \"sphere\", "
+                         f"\"polygon\" (2D) or \"mesh\" (3D)")
     out["velocity"] = _vector(table, "velocity", item.get("velocity", [0.0] * dim), dim)
     return out
 
@@ -388,7 +393,8 @@ def _parse_collider(i, item, size, end):
     elif shape == "sphere":
         _check_keys(table, item, {"shape", "center", "radius"} | path_keys)
     else:
-        raise SceneError(f"{table} shape = {shape!r}: must be \"box\" or \"sphere\"")
+        raise SceneError(f"{table} shape = {shape!r}: must be \"box\", \"sphere\", "
+                         f"\"polygon\" (2D) or \"mesh\" (3D)")
     if "velocity" in item and "keyframes" in item:
         raise SceneError(f"{table}: give velocity or keyframes, not both")
     keyframes = _keyframes(table, item["keyframes"], dim) if "keyframes" in item else None
@@ -447,6 +453,163 @@ def _parse_collider(i, item, size, end):
             raise SceneError(f"{table} {key}: at t = {t:g} s the collider (centre {c.round(6).tolist()})"
                              f" leaves the domain [0, {list(size)}]; a moving collider must stay "
                              f"inside it until [time] end = {end:g} s")
+    return col
+
+
+# ---------------------------------------------------------------------------- polygon and mesh shapes
+
+SHAPE_NAMES = ("polygon", "mesh")
+"""The ``shape`` values of [[sand]] and [[collider]] entries with a geometry of their own."""
+
+MAX_POLYGON_VERTICES = 20_000
+"""Most vertices of a polygon (all its loops)."""
+
+PLACEMENT_KEYS = {"file", "scale", "translate", "rotation"}
+
+
+def _polygon_loops(table, item):
+    """The loops of ``vertices = [[x, y], ...]`` or ``loops = [[[x, y], ...], ...]``, checked
+    (``polygon.check_loops``: >= 3 vertices, no crossing, area > 0)."""
+    from .solver import polygon
+    if ("vertices" in item) == ("loops" in item):
+        raise SceneError(f"{table}: give vertices = [[x, y], ...] (one loop) or "
+                         f"loops = [[[x, y], ...], ...] (several, even-odd fill), not both")
+    key = "vertices" if "vertices" in item else "loops"
+    raw = [item[key]] if key == "vertices" else item[key]
+    if not isinstance(raw, list) or not raw:
+        raise SceneError(f"{table} {key}: must be a non-empty list of loops of [x, y] points")
+    if len(raw) > MAX_POLYGON_VERTICES or sum(
+            len(lp) if isinstance(lp, list) else 1 for lp in raw) > MAX_POLYGON_VERTICES:
+        raise SceneError(f"{table} {key}: more than {MAX_POLYGON_VERTICES} vertices")
+    loops = []
+    for k, lp in enumerate(raw):
+        if not isinstance(lp, list) or not all(
+                isinstance(p, list) and len(p) == 2 and all(
+                    isinstance(c, (int, float)) and not isinstance(c, bool) for c in p)
+                for p in lp):
+            where = "" if key == "vertices" else f" (loop {k + 1})"
+            raise SceneError(f"{table} {key}{where}: must be a list of [x, y] points [m] "
+                             f"(the polygon shapes are 2D)")
+        loops.append(lp)
+    loops = polygon.as_loops(loops)
+    problem = polygon.check_loops(loops)
+    if problem:
+        raise SceneError(f"{table} {key}: {problem}")
+    return key, loops
+
+
+def _placement(table, item):
+    """scale (a number or [sx, sy, sz] > 0), rotation [w, x, y, z] (non-zero), translate [m]."""
+    s = item.get("scale", 1.0)
+    if isinstance(s, list):
+        scale = _vector(table, "scale", s, 3)
+        if any(c <= 0 for c in scale):
+            raise SceneError(f"{table} scale = {s!r}: every component must be > 0")
+    else:
+        scale = float(_number(table, "scale", s, low=0, low_open=True))
+    q = item.get("rotation", [1.0, 0.0, 0.0, 0.0])
+    if not (isinstance(q, list) and len(q) == 4):
+        raise SceneError(f"{table} rotation = {q!r}: a quaternion [w, x, y, z]")
+    rotation = _vector(table, "rotation", q)
+    if not math.hypot(*rotation) > 1e-12:
+        raise SceneError(f"{table} rotation = {q!r}: the quaternion must not be zero")
+    translate = _vector(table, "translate", item.get("translate", [0.0, 0.0, 0.0]), 3)
+    return scale, rotation, translate
+
+
+def _mesh(table, item, base):
+    """Read, place and check the mesh of a ``shape = "mesh"`` entry: (vertices, triangles,
+    the entry's record). The file path, relative to ``base``, is made absolute in ``item``."""
+    from .meshfile import MeshFileError, read_mesh
+    from .solver.mesh_geometry import closed_mesh, place
+    if "file" not in item:
+        raise SceneError(f"missing key {table} file")
+    name = item["file"]
+    if not isinstance(name, str) or not name.strip() or "\0" in name:
+        raise SceneError(f"{table} file = {name!r}: must be the path of an OBJ, STL or PLY file")
+    path = Path(name).expanduser()
+    if not path.is_absolute():
+        path = Path(base if base is not None else ".") / path
+    path = path.resolve()
+    scale, rotation, translate = _placement(table, item)
+    try:
+        V, F, digest = read_mesh(path)
+    except MeshFileError as exc:
+        raise SceneError(f"{table} file = {name!r}: {exc}") from None
+    V, F, problem = closed_mesh(place(V, scale, rotation, translate) if np.isfinite(V).all()
+                                else V, F)
+    if problem:
+        raise SceneError(f"{table} file = {name!r}: the mesh cannot be used: {problem}")
+    item["file"] = str(path)
+    record = {"file": str(path), "sha256": digest, "scale": scale, "rotation": rotation,
+              "translate": translate}
+    return V, F, record
+
+
+def _shape_geometry(table, item, size, h, base, extra=frozenset()):
+    """The ``ShapeGeometry`` of a polygon (2D) or mesh (3D) entry and its record, checked to
+    lie inside the domain."""
+    from .solver.shaped import ShapeGeometry
+    dim = len(size)
+    shape = item["shape"]
+    if shape == "polygon":
+        if dim != 2:
+            raise SceneError(f"{table} shape = \"polygon\": polygons are 2D; in 3D use "
+                             f"shape = \"mesh\"")
+        _check_keys(table, item, {"shape", "vertices", "loops"} | extra)
+        key, loops = _polygon_loops(table, item)
+        geom = ShapeGeometry(h, loops=loops)
+        record = {key: [lp.tolist() for lp in loops]}
+    else:
+        if dim != 3:
+            raise SceneError(f"{table} shape = \"mesh\": meshes are 3D; in 2D use "
+                             f"shape = \"polygon\"")
+        _check_keys(table, item, {"shape"} | PLACEMENT_KEYS | extra)
+        key, name = "translate", item.get("file")
+        V, F, record = _mesh(table, item, base)
+        geom = ShapeGeometry(h, vertices=V, triangles=F)
+    lo, hi = geom.centre + geom.lo, geom.centre + geom.hi
+    if np.any(lo < -1e-9) or np.any(hi > np.asarray(size) + 1e-9):
+        where = f" (file {name!r})" if shape == "mesh" else ""
+        raise SceneError(f"{table} {key}: the {shape}{where} spans {lo.round(6).tolist()} to "
+                         f"{hi.round(6).tolist()} m; it must lie inside the domain "
+                         f"[0, {list(size)}]")
+    return geom, record
+
+
+def _parse_shape_sand(i, item, size, h, base):
+    """[[sand]] shape = "polygon" (2D) or "mesh" (3D): the shape filled with packed sand."""
+    table = f"[[sand]] #{i + 1}"
+    dim = len(size)
+    geom, record = _shape_geometry(table, item, size, h, base, extra={"velocity"})
+    velocity = _vector(table, "velocity", item.get("velocity", [0.0] * dim), dim)
+    return {"shape": Shape(item["shape"]), **record, "volume": geom.volume, "velocity": velocity,
+            "geometry": geom}
+
+
+def _parse_shape_collider(i, item, size, end, h, base):
+    """[[collider]] shape = "polygon" (2D) or "mesh" (3D): kinematic (``ShapeCollider``), at
+    rest or with velocity / keyframes moving its centre (the centre of its bounding box)."""
+    from .solver.shaped import ShapeCollider
+    table = f"[[collider]] #{i + 1}"
+    dim = len(size)
+    geom, record = _shape_geometry(table, item, size, h, base, extra={"velocity", "keyframes"})
+    if "velocity" in item and "keyframes" in item:
+        raise SceneError(f"{table}: give velocity or keyframes, not both")
+    keyframes = _keyframes(table, item["keyframes"], dim) if "keyframes" in item else None
+    velocity = _vector(table, "velocity", item["velocity"], dim) if "velocity" in item else None
+    start = tuple(keyframes[0][1:]) if keyframes is not None else tuple(geom.centre)
+    col = ShapeCollider(item["shape"], start, velocity=velocity, keyframes=keyframes,
+                        geometry=geom, description=record)
+    # on a piecewise-linear path the bounding box is extreme at the path's corners
+    times = {0.0, end} | ({k[0] for k in keyframes if k[0] < end} if keyframes else set())
+    for t in sorted(times):
+        c = col.centre(t)
+        if np.any(c + geom.lo < -1e-9) or np.any(c + geom.hi > np.asarray(size) + 1e-9):
+            key = "keyframes" if keyframes is not None else "velocity"
+            raise SceneError(f"{table} {key}: at t = {t:g} s the {item['shape']} (centre "
+                             f"{c.round(6).tolist()}) leaves the domain [0, {list(size)}]; a "
+                             f"moving collider must stay inside it until [time] end = {end:g} s")
     return col
 
 

@@ -28,7 +28,7 @@ from .solver.colliders import BoxCollider, MovingCollider
 from .io.export import write_exports, write_pvd
 from .solver.grid import Grid
 from .io.frames import atomic_write_bytes, write_frame, write_json
-from .solver.particles import particle_mass, seed_box, seed_sphere
+from .solver.particles import particle_mass, seed_box, seed_inside, seed_sphere
 # the names live in run_folder; LOG_NAME and SUMMARY_NAME stay importable from here
 from .io.folder import (CHECKPOINT_NAME, FRAME_SUFFIX, FRAMES_DIR, IMAGE_SUFFIX, LOG_NAME,
                          MOVIE_NAME, PLY_DIR, PLY_SUFFIX, PREVIEW_NAME, PVD_NAME, RENDER_DIR,
@@ -51,6 +51,10 @@ def build(scene: Scene) -> tuple[Model, State]:
     for block in scene.sand:
         if block["shape"] == Shape.BOX:
             pts = seed_box(block["min"], block["max"], h, scene.per_cell, scene.jitter, rng)
+        elif block["shape"] in (Shape.POLYGON, Shape.MESH):
+            geom = block["geometry"]
+            pts = seed_inside(geom.centre + geom.lo, geom.centre + geom.hi, geom.inside_lattice,
+                              h, scene.per_cell, scene.jitter, rng)
         else:
             pts = seed_sphere(block["center"], block["radius"], h, scene.per_cell, scene.jitter, rng)
         xs.append(pts)
@@ -185,7 +189,7 @@ def effective_record(scene: Scene) -> dict:
         "time": {"end": scene.end, "fps": scene.fps},
         "particles": {"per_cell": scene.per_cell, "jitter": scene.jitter, "seed": scene.seed},
         "solver": dataclasses.asdict(scene.settings),
-        "sand": scene.sand,
+        "sand": [{k: v for k, v in b.items() if k != "geometry"} for b in scene.sand],
         "collider": [c.record() for c in scene.colliders],
         "output": {"formats": scene.output.formats},
     }
@@ -393,6 +397,8 @@ def _sand_volume(block: dict, size) -> float:
         lo = [max(0.0, min(float(v), s)) for v, s in zip(block["min"], size)]
         hi = [max(0.0, min(float(v), s)) for v, s in zip(block["max"], size)]
         return math.prod(max(0.0, b - a) for a, b in zip(lo, hi))
+    if "volume" in block:                       # a polygon or a mesh (inside the domain)
+        return float(block["volume"])
     r = float(block["radius"])
     return math.pi * r * r if d == 2 else 4.0 / 3.0 * math.pi * r ** 3
 

@@ -14,10 +14,11 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / "src" / "sandflow"
 
-LAYERS = {"solver": 0, "scene": 1, "io": 2, "simulation": 3, "view": 3, "cli": 4}
+LAYERS = {"solver": 0, "meshfile": 1, "scene": 2, "io": 3, "simulation": 4, "view": 4, "cli": 5}
 """The floors of the house, each importing only from lower floors or its own subpackage: the
-method (``solver/``: physics, solvers and their data; no disk, no TOML), the scene format, the
-run folder (``io/``), the run itself and the pictures (``view/``), the command line."""
+method (``solver/``: physics, solvers and their data; no disk, no TOML), the mesh files a scene
+names (``meshfile``: reading them), the scene format, the run folder (``io/``), the run itself and
+the pictures (``view/``), the command line."""
 
 
 def _modules() -> list[str]:

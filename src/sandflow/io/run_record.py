@@ -15,6 +15,10 @@ from ..scene import SceneError, apply_overrides, parse_scene
 from ..solver.bodies import Shape
 
 
+NOT_BOXES = (Shape.SPHERE, Shape.POLYGON, Shape.MESH)
+"""Collider shapes not drawn as boxes (polygon and mesh colliders are not drawn yet)."""
+
+
 class RenderError(RunError):
     """A run that cannot be drawn (a bad option, scene record or frame key): one line naming
     the problem. ``render`` raises it too."""
@@ -43,8 +47,8 @@ def run_scene(run_dir: str | Path, overrides=()):
     grid = Grid(tuple(round(c / scene.cell_size) for c in scene.size), scene.cell_size)
     boxes = []
     for col in scene.colliders:
-        if getattr(col, "shape", Shape.BOX) == Shape.SPHERE:
-            continue            # drawn as a body (``frame_bodies``)
+        if getattr(col, "shape", Shape.BOX) in NOT_BOXES:
+            continue            # spheres: drawn as a body (``frame_bodies``); shapes: not drawn
         s = col.snapped(grid)
         boxes.append((np.asarray(s.lo), np.asarray(s.hi)))
     return scene, boxes
@@ -95,7 +99,7 @@ def frame_colliders(scene, boxes, frame: dict):
                           f"{n} [[collider]] entries in {scene.dim}D, so it must be "
                           f"({n}, {scene.dim})")
     cols = [(col, c) for col, c in zip(scene.colliders, cx)
-            if getattr(col, "shape", Shape.BOX) != Shape.SPHERE]        # spheres: ``frame_bodies``
+            if getattr(col, "shape", Shape.BOX) not in NOT_BOXES]      # spheres: ``frame_bodies``
     out = []
     for (col, c), (lo, hi) in zip(cols, boxes):
         shift = c - 0.5 * (np.asarray(col.lo, float) + np.asarray(col.hi, float))

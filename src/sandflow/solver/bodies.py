@@ -49,6 +49,10 @@ class Shape(StrEnum):
     """a ball of ``radius`` [m] (a disc in 2D)"""
     BOX = "box"
     """a box of half extents ``half`` [m] (the scene gives ``size`` or ``min``/``max``)"""
+    POLYGON = "polygon"
+    """2D: closed loops filled by the even-odd rule (``polygon``; sand blocks and colliders)"""
+    MESH = "mesh"
+    """3D: a closed triangle mesh read from a file (``mesh_geometry``; sand blocks and colliders)"""
 
 
 @dataclass
@@ -83,11 +87,13 @@ class RigidBody:
         if self.shape == Shape.SPHERE:
             r2 = self.radius**2
             self.inertia_body = np.array(0.5 * m * r2) if d == 2 else np.full(3, 0.4 * m * r2)
-        else:
+        elif self.shape == Shape.BOX:
             self.half = np.asarray(self.half, float)
             h2 = self.half**2
             self.inertia_body = (np.array(m * (h2[0] + h2[1]) / 3) if d == 2 else
                                  m / 3 * np.array([h2[1] + h2[2], h2[0] + h2[2], h2[0] + h2[1]]))
+        else:       # a polygon or a mesh: kinematic only (``shaped.ShapeBody``), no inertia
+            self.inertia_body = np.zeros(()) if d == 2 else np.zeros(3)
 
     @property
     def dim(self) -> int:

@@ -33,6 +33,15 @@ def seed_sphere(center, radius, cell_size, per_axis=2, jitter=0.25, rng=None) ->
     return _jitter(pts, spacing, jitter, rng)
 
 
+def seed_inside(lo, hi, inside, cell_size, per_axis=2, jitter=0.25, rng=None) -> np.ndarray:
+    """The lattice points in the box [lo, hi] [m] for which ``inside(points, spacing)`` (a
+    vectorised test on the lattice) is True, jittered: a shape filled like a sphere or a box."""
+    spacing = cell_size / per_axis
+    pts = lattice_in_box(np.asarray(lo, float), np.asarray(hi, float), spacing)
+    pts = pts[inside(pts, spacing)]
+    return _jitter(pts, spacing, jitter, rng)
+
+
 def _jitter(pts, spacing, jitter, rng):
     if jitter > 0 and len(pts):
         rng = np.random.default_rng(0) if rng is None else rng
