@@ -1,11 +1,11 @@
 """Numba kernels of the mesh geometry (``mesh_geometry``): the ray-parity inside test on a
 lattice and the signed-distance grid of a closed triangle mesh.
 
-Signed distance on the nodes of a grid (after Bridson's makelevelset3): the exact distance to
-the nearest triangle for the nodes within ``band`` nodes of a triangle's bounding box; then
-sweeps in the 2^3 axis orders, each node taking the exact distance to the nearest triangles of
-its already-swept neighbours (the nearest triangle is passed on, so the distance is exact or
-very nearly so away from the surface too); the sign from the lattice parity. The work is
+Signed distance on the nodes of a grid (in the manner of Bridson's makelevelset3): the exact
+distance to the nearest triangle for the nodes within ``band`` nodes of a triangle's bounding
+box: exact for the nodes within ``band`` node spacings of the surface (the band); every other
+node takes the exact distance to the nearest triangle of its nearest band node (a Euclidean distance transform, scipy.ndimage, finds that node), which is
+exact or very nearly so; the sign from the lattice parity. The work is
 O(triangles x band^3 + nodes), not triangles x nodes.
 """
 from __future__ import annotations
@@ -110,34 +110,20 @@ def point_triangle_distance(px, py, pz, V, F, t):
 
 
 @nb.njit(cache=True)
-def _sweep(dist, closest, V, F, origin, spacing, si, sj, sk):
+def _from_nearest(dist, closest, far_idx, near_idx, V, F, origin, spacing):
+    """Each far node (flat index) takes the exact distance to the nearest triangle of its
+    nearest band node (flat index)."""
     nx, ny, nz = dist.shape
-    ir = range(nx) if si > 0 else range(nx - 1, -1, -1)
-    for i in ir:
-        jr = range(ny) if sj > 0 else range(ny - 1, -1, -1)
-        for j in jr:
-            kr = range(nz) if sk > 0 else range(nz - 1, -1, -1)
-            for k in kr:
-                px = origin[0] + i * spacing
-                py = origin[1] + j * spacing
-                pz = origin[2] + k * spacing
-                for n in range(3):
-                    ii, jj, kk = i, j, k
-                    if n == 0:
-                        ii = i - si
-                    elif n == 1:
-                        jj = j - sj
-                    else:
-                        kk = k - sk
-                    if ii < 0 or ii >= nx or jj < 0 or jj >= ny or kk < 0 or kk >= nz:
-                        continue
-                    t = closest[ii, jj, kk]
-                    if t < 0 or t == closest[i, j, k]:
-                        continue
-                    d = point_triangle_distance(px, py, pz, V, F, t)
-                    if d < dist[i, j, k]:
-                        dist[i, j, k] = d
-                        closest[i, j, k] = t
+    flat_d = dist.reshape(-1)
+    flat_c = closest.reshape(-1)
+    for n in range(far_idx.shape[0]):
+        f = far_idx[n]
+        t = flat_c[near_idx[n]]
+        i, rem = f // (ny * nz), f % (ny * nz)
+        j, k = rem // nz, rem % nz
+        flat_d[f] = point_triangle_distance(origin[0] + i * spacing, origin[1] + j * spacing,
+                                            origin[2] + k * spacing, V, F, t)
+        flat_c[f] = t
 
 
 @nb.njit(cache=True)
@@ -162,12 +148,7 @@ def unsigned_distance(V, F, origin, spacing, shape, band):
                     if d < dist[i, j, k]:
                         dist[i, j, k] = d
                         closest[i, j, k] = t
-    for _ in range(2):
-        for si in (1, -1):
-            for sj in (1, -1):
-                for sk in (1, -1):
-                    _sweep(dist, closest, V, F, origin, spacing, si, sj, sk)
-    return dist
+    return dist, closest
 
 
 def inside_lattice(V, F, origin, spacing, shape) -> np.ndarray:
@@ -177,12 +158,23 @@ def inside_lattice(V, F, origin, spacing, shape) -> np.ndarray:
                           np.asarray(shape, np.int64), *RAY_OFFSET)
 
 
-def signed_distance_grid(V, F, origin, spacing, shape, band: int = 2) -> np.ndarray:
+def signed_distance_grid(V, F, origin, spacing, shape, band: int = 4) -> np.ndarray:
     """Signed distance [m] on the nodes (negative inside), (shape)."""
     V = np.ascontiguousarray(V, np.float64)
     F = np.ascontiguousarray(F, np.int64)
     origin = np.asarray(origin, np.float64)
     shp = np.asarray(shape, np.int64)
-    dist = unsigned_distance(V, F, origin, float(spacing), shp, int(band))
+    dist, closest = unsigned_distance(V, F, origin, float(spacing), shp, int(band))
+    # a node within band spacings of the surface lies within band nodes of the bounding box of
+    # the triangle nearest to it, so its distance is exact; the others may have met only a
+    # farther triangle
+    far = dist > band * spacing
+    if far.any() and (~far).any():
+        from scipy.ndimage import distance_transform_edt
+        near = distance_transform_edt(far, return_distances=False, return_indices=True)
+        far_idx = np.flatnonzero(far)
+        near_idx = np.ravel_multi_index(tuple(a.reshape(-1)[far_idx] for a in near), far.shape)
+        _from_nearest(dist, closest, far_idx, near_idx.astype(np.int64), V, F, origin,
+                      float(spacing))
     inside = lattice_parity(V, F, origin, float(spacing), shp, *RAY_OFFSET)
     return np.where(inside, -dist, dist)
