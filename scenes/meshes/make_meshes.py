@@ -113,13 +113,17 @@ def torus(major: float, minor: float, segments: int = 32, tube: int = 16):
     return revolve(np.stack([major + minor * np.cos(t), minor * np.sin(t)], 1), segments)
 
 
+BULB, NECK = 0.07, 0.02
+"""The hourglass's inner radius in the bulbs and at the neck [m]."""
+
+
 def hourglass(segments: int = 40):
-    """An hourglass glass [m]: a closed shell of revolution, inner radius 0.07 m in the bulbs
-    and 0.012 m at the neck, inner height 0.30 m from z = 0.03, walls 0.02 m thick, closed at
+    """An hourglass glass [m]: a closed shell of revolution, inner radius BULB in the bulbs
+    and NECK at the neck, inner height 0.30 m from z = 0.03, walls 0.02 m thick, closed at
     both ends; axis z through the origin."""
     z = np.linspace(0.0, 0.30, 31)
     u = np.abs(z - 0.15) / 0.15                   # 0 at the neck, 1 at the ends
-    r_in = 0.012 + 0.058 * np.sin(0.5 * np.pi * np.clip(u / 0.8, 0, 1)) ** 2
+    r_in = NECK + (BULB - NECK) * np.sin(0.5 * np.pi * np.clip(u / 0.8, 0, 1)) ** 2
     wall = 0.02
     r_out = r_in + wall
     z0 = 0.03
@@ -132,11 +136,11 @@ def hourglass(segments: int = 40):
 
 
 def hourglass_sand(segments: int = 40):
-    """The sand of the hourglass's upper bulb: the bulb's inside from 0.035 m above the neck to
-    0.07 m below the top, 3 mm inside the glass."""
-    z = np.linspace(0.185, 0.23, 10)
+    """The sand of the hourglass's upper bulb: the bulb's inside from 0.03 m above the neck to
+    0.04 m below the top, 3 mm inside the glass."""
+    z = np.linspace(0.18, 0.26, 12)
     u = np.abs(z - 0.15) / 0.15
-    r = 0.012 + 0.058 * np.sin(0.5 * np.pi * np.clip(u / 0.8, 0, 1)) ** 2 - 0.003
+    r = NECK + (BULB - NECK) * np.sin(0.5 * np.pi * np.clip(u / 0.8, 0, 1)) ** 2 - 0.003
     prof = [(0.0, 0.03 + z[0])] + [(ri, 0.03 + zi) for ri, zi in zip(r, z)] \
         + [(0.0, 0.03 + z[-1])]
     return revolve(prof, segments)

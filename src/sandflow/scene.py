@@ -569,7 +569,8 @@ def _shape_geometry(table, item, size, h, base, extra=frozenset()):
         V, F, record = _mesh(table, item, base)
         geom = ShapeGeometry(h, vertices=V, triangles=F)
     lo, hi = geom.centre + geom.lo, geom.centre + geom.hi
-    if np.any(lo < -1e-9) or np.any(hi > np.asarray(size) + 1e-9):
+    slack = 1e-6 * max(size)            # float32 files: 0.6 is stored as 0.60000002
+    if np.any(lo < -slack) or np.any(hi > np.asarray(size) + slack):
         where = f" (file {name!r})" if shape == "mesh" else ""
         raise SceneError(f"{table} {key}: the {shape}{where} spans {lo.round(6).tolist()} to "
                          f"{hi.round(6).tolist()} m; it must lie inside the domain "
@@ -603,9 +604,10 @@ def _parse_shape_collider(i, item, size, end, h, base):
                         geometry=geom, description=record)
     # on a piecewise-linear path the bounding box is extreme at the path's corners
     times = {0.0, end} | ({k[0] for k in keyframes if k[0] < end} if keyframes else set())
-    for t in sorted(times):
+    slack = 1e-6 * max(size)
+    for t in sorted(times) if keyframes is not None or col.moves else ():
         c = col.centre(t)
-        if np.any(c + geom.lo < -1e-9) or np.any(c + geom.hi > np.asarray(size) + 1e-9):
+        if np.any(c + geom.lo < -slack) or np.any(c + geom.hi > np.asarray(size) + slack):
             key = "keyframes" if keyframes is not None else "velocity"
             raise SceneError(f"{table} {key}: at t = {t:g} s the {item['shape']} (centre "
                              f"{c.round(6).tolist()}) leaves the domain [0, {list(size)}]; a "

@@ -16,7 +16,11 @@ from ..solver.bodies import Shape
 
 
 NOT_BOXES = (Shape.SPHERE, Shape.POLYGON, Shape.MESH)
-"""Collider shapes not drawn as boxes (polygon and mesh colliders are not drawn yet)."""
+"""Collider shapes not drawn as boxes (spheres and polygons are drawn as bodies; meshes are not
+drawn yet)."""
+
+AS_BODIES = (Shape.SPHERE, Shape.POLYGON)
+"""Collider shapes drawn as bodies (``frame_bodies``)."""
 
 
 class RenderError(RunError):
@@ -55,12 +59,12 @@ def run_scene(run_dir: str | Path, overrides=()):
 
 
 def _sphere_colliders(scene, frame: dict) -> list:
-    """Sphere colliders as bodies to draw, at their frame centres (collider_x) or, without
-    that key, where the scene puts them."""
+    """Sphere and polygon colliders as bodies to draw, at their frame centres (collider_x) or,
+    without that key, where the scene puts them."""
     cx = frame.get("collider_x")
     out = []
     for k, col in enumerate(scene.colliders):
-        if getattr(col, "shape", Shape.BOX) == Shape.SPHERE:
+        if getattr(col, "shape", Shape.BOX) in AS_BODIES:
             body = col.body(0.0, 0.0)
             if cx is not None and len(cx) == len(scene.colliders):
                 body.x = np.asarray(cx[k], float)

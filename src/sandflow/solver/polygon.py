@@ -147,6 +147,24 @@ def signed_distance(loops, points: np.ndarray) -> np.ndarray:
     return np.where(inside(loops, points), -d, d)
 
 
+def _depth(loops, k) -> int:
+    """How many of the other loops lie around loop k (non-crossing loops)."""
+    return sum(bool(inside([other], loops[k][:1])[0]) for m, other in enumerate(loops) if m != k)
+
+
+def bridged(loops) -> np.ndarray:
+    """One closed path (n, 2) through all the loops, each turned counter-clockwise where its
+    depth is even and clockwise where odd, and joined through the first loop's first vertex:
+    filled by the non-zero or the even-odd rule, it covers the even-odd fill of the loops
+    (for drawing)."""
+    parts = []
+    for k, lp in enumerate(loops):
+        ccw = float(np.sum(lp[:, 0] * np.roll(lp[:, 1], -1) - np.roll(lp[:, 0], -1) * lp[:, 1])) > 0
+        lp = lp if ccw == (_depth(loops, k) % 2 == 0) else lp[::-1]
+        parts += [lp, lp[:1], loops[0][:1]]
+    return np.concatenate(parts)
+
+
 def area(loops) -> float:
     """Area [m^2] of the even-odd fill of non-crossing loops: each loop's area counted with
     the sign (-1)^depth, depth the number of other loops around it."""
@@ -154,6 +172,5 @@ def area(loops) -> float:
     for k, lp in enumerate(loops):
         x, y = lp[:, 0], lp[:, 1]
         a_k = 0.5 * abs(float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)))
-        depth = sum(bool(inside([other], lp[:1])[0]) for m, other in enumerate(loops) if m != k)
-        total += a_k if depth % 2 == 0 else -a_k
+        total += a_k if _depth(loops, k) % 2 == 0 else -a_k
     return total

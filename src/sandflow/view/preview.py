@@ -9,6 +9,7 @@ from ..io.frames import RunError, read_frame
 from ..io.folder import FRAME_SUFFIX, FRAMES_DIR, PREVIEW_NAME
 from ..io.run_record import frame_bodies, frame_colliders, run_scene
 from ..solver.bodies import Shape
+from ..solver.polygon import bridged
 
 
 def _box_outline(centre, rotation, half) -> np.ndarray:
@@ -40,7 +41,7 @@ def _hull(pts: np.ndarray) -> np.ndarray:
 
 def outlines(bodies) -> list[np.ndarray]:
     """Closed outlines (k x 2, in the plane of the first and last axes) of rigid bodies: a
-    sphere's circle (48 points), a box's projected hull."""
+    sphere's circle (48 points), a box's projected hull, a polygon collider's loops."""
     out = []
     for body in bodies:
         c = np.asarray(body.x, float)
@@ -48,6 +49,8 @@ def outlines(bodies) -> list[np.ndarray]:
             a = np.linspace(0.0, 2.0 * np.pi, 48, endpoint=False)
             out.append(np.stack([c[0] + body.radius * np.cos(a),
                                  c[-1] + body.radius * np.sin(a)], axis=1))
+        elif body.shape == Shape.POLYGON:       # a polygon collider: its loops, placed
+            out.append(c + bridged(body.geometry.loops) @ body.rotation().T)
         else:
             out.append(_box_outline(c, body.rotation(), np.asarray(body.half, float)))
     return out
