@@ -54,6 +54,8 @@ def read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray, str]:
         F = np.asarray(mesh.faces, dtype=np.int64)
     except Exception as exc:        # the reader's errors are many and untyped
         text = " ".join(str(exc).split())[:160] or type(exc).__name__
+        if isinstance(exc, ImportError):        # trimesh guessing a text file's encoding
+            text = f"neither binary nor UTF-8 text {kind.upper()}"
         raise MeshFileError(f"not a readable {kind.upper()} mesh ({text})") from None
     if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
         raise MeshFileError(f"no triangles in it (read as {kind.upper()})")

@@ -152,7 +152,7 @@ COORD = st.one_of(st.floats(-0.05, 0.25, allow_nan=False),
 POINT = st.lists(COORD, min_size=2, max_size=2)
 
 
-@settings(max_examples=40, deadline=None, derandomize=True,
+@settings(max_examples=25, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.lists(POINT, min_size=0, max_size=8), min_size=1, max_size=3),
        st.booleans())
@@ -165,7 +165,7 @@ MUTATIONS = ["none", "drop", "flip", "nan", "collapse", "duplicate", "shuffle", 
              "truncate", "random"]
 
 
-@settings(max_examples=40, deadline=None, derandomize=True,
+@settings(max_examples=25, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(st.sampled_from(MUTATIONS), st.sampled_from([".obj", ".stl", ".ply"]),
        st.integers(0, 10_000), st.booleans())

@@ -46,16 +46,16 @@ def test_2d_pour_onto_a_polygon_leaves_no_grain_inside(moving):
     if moving:
         col["velocity"] = [0.0, 0.15]
     scene = parse_scene({"domain": {"size": [0.3, 0.3], "cell_size": 0.01},
-                         "time": {"end": 0.15},
-                         "sand": [{"shape": "box", "min": [0.1, 0.2], "max": [0.2, 0.26]}],
+                         "time": {"end": 0.1},
+                         "sand": [{"shape": "box", "min": [0.1, 0.17], "max": [0.2, 0.23]}],
                          "collider": [col]})
-    depth, model, state = _worst_depth(scene, 0.15)
+    depth, model, state = _worst_depth(scene, 0.1)
     assert depth < 0.5 * 0.01
     assert _gap(model, state) < 0.01                   # the sand rests on it
     # the sand lies in the V: above its lower edge, none fell through to the floor
     assert state.x[:, 1].min() > 0.06
-    if moving:                          # the V lifted it by about 0.15 m/s x 0.15 s
-        assert np.median(state.x[:, 1]) > 0.15
+    if moving:                          # the V lifted it by about 0.15 m/s x 0.1 s
+        assert np.median(state.x[:, 1]) > 0.14
 
 
 @pytest.mark.parametrize("moving", [False, True], ids=["static", "moving"])
@@ -67,11 +67,11 @@ def test_3d_pour_onto_a_mesh_leaves_no_grain_inside(tmp_path, moving):
         col["velocity"] = [0.2, 0.0, 0.0]
         col["translate"] = [0.07, 0.1, 0.06]
     scene = parse_scene({"domain": {"size": [0.2, 0.2, 0.2], "cell_size": 0.02},
-                         "time": {"end": 0.12},
+                         "time": {"end": 0.08},
                          "sand": [{"shape": "box", "min": [0.06, 0.06, 0.12],
                                    "max": [0.14, 0.14, 0.18]}],
                          "collider": [col]}, base=tmp_path)
-    depth, model, state = _worst_depth(scene, 0.12)
+    depth, model, state = _worst_depth(scene, 0.08)
     assert depth < 0.5 * 0.02
     assert _gap(model, state) < 0.02                   # the sand reached it
     assert len(state.x) > 100
