@@ -63,15 +63,17 @@ def test_shapes_are_an_enum_the_scene_parses_into():
     from sandflow.scene import parse_scene
     from sandflow.solver.bodies import Shape
     from sandflow.solver.colliders import MovingCollider
-    assert [s.value for s in Shape] == ["sphere", "box"] and Shape.SPHERE == "sphere"
+    assert [s.value for s in Shape] == ["sphere", "box", "polygon", "mesh"]
+    assert Shape.SPHERE == "sphere"
     scene = parse_scene({
         "domain": {"size": [0.4, 0.2], "cell_size": 0.02}, "time": {"end": 0.1},
         "sand": [{"shape": "box", "min": [0, 0], "max": [0.1, 0.1]},
-                 {"shape": "sphere", "center": [0.2, 0.1], "radius": 0.03}],
+                 {"shape": "sphere", "center": [0.2, 0.1], "radius": 0.03},
+                 {"shape": "polygon", "vertices": [[0.3, 0.1], [0.35, 0.1], [0.3, 0.15]]}],
         "body": [{"shape": "sphere", "center": [0.3, 0.15], "radius": 0.02, "density": 900.0}],
         "collider": [{"shape": "sphere", "center": [0.35, 0.05], "radius": 0.02,
                       "velocity": [0.0, 0.1]}]})
-    assert [type(b["shape"]) for b in scene.sand] == [Shape, Shape]
+    assert [type(b["shape"]) for b in scene.sand] == [Shape, Shape, Shape]
     assert type(scene.bodies[0].shape) is Shape
     movers = [c for c in scene.colliders if isinstance(c, MovingCollider)]
     assert movers and all(type(c.shape) is Shape for c in movers)
