@@ -150,12 +150,45 @@ def _step_if_valid(data, base):
 COORD = st.one_of(st.floats(-0.05, 0.25, allow_nan=False),
                   st.sampled_from([0.0, 0.1, 0.2, math.nan, math.inf, -1e300, 1e-300]))
 POINT = st.lists(COORD, min_size=2, max_size=2)
+POLY_MUTATIONS = ["none", "hole", "swap", "repeat", "nan", "far", "two", "collinear",
+                  "crossing loop", "random"]
+
+
+@st.composite
+def polygons(draw):
+    """Loops: a star-shaped polygon of 3 to 9 vertices inside the domain, mutated."""
+    n = draw(st.integers(3, 9))
+    c = draw(st.lists(st.floats(0.06, 0.14), min_size=2, max_size=2))
+    radii = draw(st.lists(st.floats(0.01, 0.05), min_size=n, max_size=n))
+    t = 2 * np.pi * np.arange(n) / n
+    loop = [[c[0] + r * np.cos(a), c[1] + r * np.sin(a)] for r, a in zip(radii, t)]
+    loops = [loop]
+    op = draw(st.sampled_from(POLY_MUTATIONS))
+    k = draw(st.integers(0, n - 1))
+    if op == "hole":
+        loops.append([[c[0] + 0.004 * np.cos(a), c[1] + 0.004 * np.sin(a)] for a in t])
+    elif op == "swap":
+        loop[k], loop[(k + 2) % n] = loop[(k + 2) % n], loop[k]
+    elif op == "repeat":
+        loop.insert(k, list(loop[k]))
+    elif op == "nan":
+        loop[k][draw(st.integers(0, 1))] = draw(st.sampled_from([math.nan, math.inf]))
+    elif op == "far":
+        loop[k] = [draw(COORD), draw(COORD)]
+    elif op == "two":
+        loops[0] = loop[:2]
+    elif op == "collinear":
+        loops[0] = [[0.05, 0.05], [0.1, 0.1], [0.15, 0.15]]
+    elif op == "crossing loop":
+        loops.append([[c[0], c[1]], [c[0] + 0.06, c[1]], [c[0], c[1] + 0.06]])
+    elif op == "random":
+        loops = draw(st.lists(st.lists(POINT, min_size=0, max_size=8), min_size=1, max_size=3))
+    return loops
 
 
 @settings(max_examples=25, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(st.lists(POINT, min_size=0, max_size=8), min_size=1, max_size=3),
-       st.booleans())
+@given(polygons(), st.booleans())
 def test_malformed_polygons_are_refused_or_run(loops, as_collider):
     entry = {"shape": "polygon", "loops": loops}
     _step_if_valid(_scene_2d(collider=entry) if as_collider else _scene_2d(sand=entry), None)
