@@ -173,3 +173,40 @@ def test_lattice_parity_at_scale_matches_the_sphere(tmp_path):
     r = np.linalg.norm(pts - geom.centre, axis=1)
     facet = 0.1 * (1 - np.cos(np.pi / 12))
     assert inside[r < 0.1 - facet - 1e-6].all() and not inside[r > 0.1 + 1e-6].any()
+
+
+# ------------------------------------------------------------------------------ drawing
+
+def test_a_moving_polygon_collider_is_drawn_where_each_frame_has_it(tmp_path):
+    """A synthetic 2D run with a ring collider moving right: the preview outlines are its
+    loops at the frame's collider_x, and the 2D image fills its wall, not its hole."""
+    import json
+    from sandflow.io.frames import read_frame, write_frame
+    from sandflow.io.run_record import frame_bodies, run_scene
+    from sandflow.view.color import BODY_RGB
+    from sandflow.view.preview import _frame_outlines, _scene_drawing, preview
+    from sandflow.view.render import make_view
+    ring = [circle((0.1, 0.15), 0.06, 24), circle((0.1, 0.15), 0.03, 24)]
+    scene = dict(POLY_2D, sand=[{"shape": "box", "min": [0.2, 0.0], "max": [0.3, 0.05]}],
+                 collider=[{"shape": "polygon", "loops": ring, "velocity": [0.5, 0.0]}])
+    (tmp_path / "summary.json").write_text(json.dumps({"scene": scene}))
+    sand = np.full((4, 2), 0.25, np.float32)
+    for k, cx in enumerate([0.1, 0.15]):
+        write_frame(tmp_path, k, t=np.float64(0.1 * k), x=sand, v=np.zeros_like(sand),
+                    collider_x=np.array([[cx, 0.15]]))
+    drawing = _scene_drawing(tmp_path)
+    paths = sorted((tmp_path / "frames").glob("*.npz"))
+    for path, cx in zip(paths, [0.1, 0.15]):
+        (outline,) = _frame_outlines(drawing, read_frame(path))
+        r = np.hypot(outline[:, 0] - cx, outline[:, 1] - 0.15)
+        assert r.max() == pytest.approx(0.06) and r.min() == pytest.approx(0.03)
+    assert preview(tmp_path, frames=2).is_file()
+    parsed, boxes = run_scene(tmp_path)
+    assert boxes == []                                   # not drawn as a box
+    view = make_view(parsed, boxes)
+    frame = read_frame(paths[1])
+    img = view.render(sand, np.zeros((4, 3)), frame_bodies(parsed, frame))
+    px, py = view.to_pixels(np.array([[0.15 + 0.045, 0.15], [0.15, 0.15]]))
+    wall, hole = img[int(py[0]), int(px[0])], img[int(py[1]), int(px[1])]
+    assert np.abs(wall / 255.0 - BODY_RGB).max() < 0.01
+    assert np.abs(hole / 255.0 - BODY_RGB).max() > 0.1
