@@ -14,12 +14,13 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / "src" / "sandflow"
 
-LAYERS = {"solver": 0, "scene": 1, "io": 2, "simulation": 3, "view": 3, "measures": 4, "sweep": 5,
-          "cli": 6}
+LAYERS = {"solver": 0, "meshfile": 1, "scene": 2, "io": 3, "simulation": 4, "view": 4,
+          "measures": 5, "sweep": 6, "cli": 7}
 """The floors of the house, each importing only from lower floors or its own subpackage: the
-method (``solver/``: physics, solvers and their data; no disk, no TOML), the scene format, the
-run folder (``io/``), the run itself and the pictures (``view/``), the measures of a run, the
-sweeps of many runs on Dask (``sweep/``), the command line."""
+method (``solver/``: physics, solvers and their data; no disk, no TOML), the mesh files a scene
+names (``meshfile``: reading them), the scene format, the run folder (``io/``), the run itself
+and the pictures (``view/``), the measures of a run, the sweeps of many runs on Dask
+(``sweep/``), the command line."""
 
 
 def _modules() -> list[str]:

@@ -15,6 +15,14 @@ from ..scene import SceneError, apply_overrides, parse_scene
 from ..solver.bodies import Shape
 
 
+NOT_BOXES = (Shape.SPHERE, Shape.POLYGON, Shape.MESH)
+"""Collider shapes not drawn as boxes (spheres and polygons are drawn as bodies; meshes are not
+drawn yet)."""
+
+AS_BODIES = (Shape.SPHERE, Shape.POLYGON)
+"""Collider shapes drawn as bodies (``frame_bodies``)."""
+
+
 class RenderError(RunError):
     """A run that cannot be drawn (a bad option, scene record or frame key): one line naming
     the problem. ``render`` raises it too."""
@@ -43,21 +51,27 @@ def run_scene(run_dir: str | Path, overrides=()):
     grid = Grid(tuple(round(c / scene.cell_size) for c in scene.size), scene.cell_size)
     boxes = []
     for col in scene.colliders:
-        if _drawn_as_body(col):
-            continue            # drawn as a body (``frame_bodies``)
+        if not _drawn_as_box(col):
+            continue            # drawn as a body (``frame_bodies``), or a mesh: not drawn
         s = col.snapped(grid)
         boxes.append((np.asarray(s.lo), np.asarray(s.hi)))
     return scene, boxes
 
 
 def _drawn_as_body(col) -> bool:
-    """Sphere colliders and turning box colliders are drawn as (kinematic) bodies, at their
-    frame poses; the other boxes as axis-aligned collider boxes."""
-    return getattr(col, "shape", Shape.BOX) == Shape.SPHERE or getattr(col, "rotates", False)
+    """Sphere, polygon and turning box colliders are drawn as (kinematic) bodies, at their
+    frame poses; the other boxes as axis-aligned collider boxes; meshes not at all (yet)."""
+    shape = getattr(col, "shape", Shape.BOX)
+    return shape in AS_BODIES or (shape == Shape.BOX and getattr(col, "rotates", False))
+
+
+def _drawn_as_box(col) -> bool:
+    """Box colliders that do not turn (axis-aligned boxes)."""
+    return getattr(col, "shape", Shape.BOX) not in NOT_BOXES and not _drawn_as_body(col)
 
 
 def _sphere_colliders(scene, frame: dict) -> list:
-    """Sphere colliders and turning box colliders as bodies to draw, at their frame centres
+    """Sphere, polygon and turning box colliders as bodies to draw, at their frame centres
     (collider_x) and orientations (collider_q) or, without those keys, where the scene puts
     them at t = 0."""
     cx, cq = frame.get("collider_x"), frame.get("collider_q")
@@ -106,7 +120,7 @@ def frame_colliders(scene, boxes, frame: dict):
                           f"{n} [[collider]] entries in {scene.dim}D, so it must be "
                           f"({n}, {scene.dim})")
     cols = [(col, c) for col, c in zip(scene.colliders, cx)
-            if not _drawn_as_body(col)]        # spheres, turning boxes: ``frame_bodies``
+            if _drawn_as_box(col)]        # spheres, polygons, turning boxes: ``frame_bodies``
     out = []
     for (col, c), (lo, hi) in zip(cols, boxes):
         shift = c - 0.5 * (np.asarray(col.lo, float) + np.asarray(col.hi, float))

@@ -33,6 +33,15 @@ def seed_sphere(center, radius, cell_size, per_axis=2, jitter=0.25, rng=None) ->
     return jitter_points(pts, spacing, jitter, rng)
 
 
+def seed_inside(lo, hi, inside, cell_size, per_axis=2, jitter=0.25, rng=None) -> np.ndarray:
+    """The lattice points in the box [lo, hi] [m] for which ``inside(points, spacing)`` (a
+    vectorised test on the lattice) is True, jittered: a shape filled like a sphere or a box."""
+    spacing = cell_size / per_axis
+    pts = lattice_in_box(np.asarray(lo, float), np.asarray(hi, float), spacing)
+    pts = pts[inside(pts, spacing)]
+    return jitter_points(pts, spacing, jitter, rng)
+
+
 def jitter_points(pts, spacing, jitter, rng):
     """The lattice points pts moved by uniform offsets of up to +-jitter/2 of the spacing (the
     same draws whichever shape they fill; rng: a NumPy Generator, default seed 0)."""
