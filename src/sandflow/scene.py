@@ -435,9 +435,10 @@ def _check_path_inside(table, key, col, size, end, turns):
     times = list(turns)
     if col.rotates:
         times += list(np.linspace(0.0, end, 1001))
+    slack = 1e-6 * max(size)        # rounding (a mesh's float32 vertices, a turned hull)
     for t in sorted(times):
         c, ext = col.centre(t), col.reach(t)
-        if np.any(c - ext < -1e-9) or np.any(c + ext > np.asarray(size) + 1e-9):
+        if np.any(c - ext < -slack) or np.any(c + ext > np.asarray(size) + slack):
             raise SceneError(f"{table} {key}: at t = {t:g} s the collider (centre {c.round(6).tolist()})"
                              f" leaves the domain [0, {list(size)}]; a moving collider must stay "
                              f"inside it until [time] end = {end:g} s")
@@ -676,28 +677,28 @@ def _parse_shape_sand(i, item, size, h, base):
 
 def _parse_shape_collider(i, item, size, end, h, base):
     """[[collider]] shape = "polygon" (2D) or "mesh" (3D): kinematic (``ShapeCollider``), at
-    rest or with velocity / keyframes moving its centre (the centre of its bounding box)."""
+    rest or on a path like a box collider's: velocity and / or angular_velocity about pivot, or
+    keyframes (with an orientation per row, or none), moving its centre (the centre of its
+    bounding box as placed) and turning it about that centre."""
     from .solver.shaped import ShapeCollider
     table = f"[[collider]] #{i + 1}"
     dim = len(size)
-    geom, record = _shape_geometry(table, item, size, h, base, extra={"velocity", "keyframes"})
+    geom, record = _shape_geometry(table, item, size, h, base,
+                                   extra={"velocity", "keyframes", "angular_velocity", "pivot"})
     if "velocity" in item and "keyframes" in item:
         raise SceneError(f"{table}: give velocity or keyframes, not both")
     keyframes = _keyframes(table, item["keyframes"], dim) if "keyframes" in item else None
     velocity = _vector(table, "velocity", item["velocity"], dim) if "velocity" in item else None
-    start = tuple(keyframes[0][1:]) if keyframes is not None else tuple(geom.centre)
+    spin, pivot = _spin(table, item, dim)
+    turns = spin is not None and bool(np.any(np.asarray(spin) != 0))
+    start = tuple(keyframes[0][1:1 + dim]) if keyframes is not None else tuple(geom.centre)
     col = ShapeCollider(item["shape"], start, velocity=velocity, keyframes=keyframes,
-                        geometry=geom, description=record)
-    # on a piecewise-linear path the bounding box is extreme at the path's corners
-    times = {0.0, end} | ({k[0] for k in keyframes if k[0] < end} if keyframes else set())
-    slack = 1e-6 * max(size)
-    for t in sorted(times) if keyframes is not None or col.moves else ():
-        c = col.centre(t)
-        if np.any(c + geom.lo < -slack) or np.any(c + geom.hi > np.asarray(size) + slack):
-            key = "keyframes" if keyframes is not None else "velocity"
-            raise SceneError(f"{table} {key}: at t = {t:g} s the {item['shape']} (centre "
-                             f"{c.round(6).tolist()}) leaves the domain [0, {list(size)}]; a "
-                             f"moving collider must stay inside it until [time] end = {end:g} s")
+                        angular_velocity=spin, pivot=pivot, geometry=geom, description=record)
+    key = ("keyframes" if keyframes is not None else "angular_velocity" if turns
+           else "velocity" if velocity else "vertices")
+    times = [0.0, end] + ([k[0] for k in keyframes if k[0] < end] if keyframes else [])
+    if keyframes is not None or col.moves:      # a static one was checked with its geometry
+        _check_path_inside(table, key, col, size, end, times)
     return col
 
 

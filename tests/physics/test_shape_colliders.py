@@ -75,3 +75,41 @@ def test_3d_pour_onto_a_mesh_leaves_no_grain_inside(tmp_path, moving):
     assert depth < 0.5 * 0.02
     assert _gap(model, state) < 0.02                   # the sand reached it
     assert len(state.x) > 100
+
+
+def _circle(c, r, n, start=0.0, stop=2 * np.pi, closed=True):
+    a = np.linspace(start, stop, n, endpoint=not closed)
+    return [[float(c[0] + r * np.cos(t)), float(c[1] + r * np.sin(t))] for t in a]
+
+
+def test_a_turning_polygon_drum_carries_its_bed_round_and_keeps_every_grain():
+    """A 2D drum (a polygon ring, 48 sides, inner radius 0.2 m, 3 cells thick) turning
+    counter-clockwise at 3 rad/s about its centre, its lower half filled with sand (alpha 0.5):
+    the drum's bottom moves towards +x, so the bed is carried up on the +x side and its free
+    surface tilts up towards +x; no grain leaves the drum (every one stays inside the inner
+    radius plus half a cell), and the drum is on its path at the end (turned by w t).
+    Measured: surface slope 43.9 deg (-0.2 with the drum at rest), farthest grain 0.1999 m from
+    the centre."""
+    c, r_in, r_out, w, h, end = (0.25, 0.25), 0.2, 0.23, 3.0, 0.01, 0.8
+    ring = {"shape": "polygon", "loops": [_circle(c, r_out, 48), _circle(c, r_in, 48)],
+            "angular_velocity": w}
+    bed = {"shape": "polygon",
+           "vertices": _circle(c, r_in - 0.01, 25, np.pi, 2 * np.pi, closed=False)}
+    scene = parse_scene({"domain": {"size": [0.5, 0.5], "cell_size": h},
+                         "material": {"alpha": 0.5}, "time": {"end": end},
+                         "sand": [bed], "collider": [ring]})
+    model, state = build(scene)
+    advance(model, state, end)
+    rel = state.x - np.asarray(c)
+    assert np.linalg.norm(rel, axis=1).max() < r_in + 0.5 * h
+    # the free surface: the highest grain per column over the middle of the drum
+    cols = np.floor(rel[:, 0] / h).astype(int)
+    xs, tops = [], []
+    for k in range(-10, 10):
+        sel = cols == k
+        if sel.sum() >= 4:
+            xs.append((k + 0.5) * h)
+            tops.append(rel[sel, 1].max())
+    slope = np.degrees(np.arctan(np.polyfit(xs, tops, 1)[0]))
+    assert slope > 8.0, slope
+    assert np.isclose(scene.colliders[0].orientation(state.t), w * end)

@@ -26,6 +26,7 @@ import numpy as np
 from . import polygon
 from .bodies import RigidBody, Shape
 from .colliders import MovingCollider
+from .kinematics import PathBody, rotation_matrix
 from .mesh_geometry import SDFGrid, node_grid
 
 SDF_SPACING = 0.5
@@ -69,6 +70,19 @@ class ShapeGeometry:
     @property
     def dim(self) -> int:
         return len(self.centre)
+
+    @property
+    def hull(self) -> np.ndarray:
+        """The vertices of the convex hull of the shape's points (its own frame) [m]: what its
+        turned bounding box depends on (built on first use)."""
+        if getattr(self, "_hull", None) is None:
+            pts = np.concatenate(self.loops) if self.kind == Shape.POLYGON else self.vertices
+            try:
+                from scipy.spatial import ConvexHull
+                self._hull = pts[ConvexHull(pts).vertices]
+            except Exception:                       # noqa: BLE001 - a flat set: all points
+                self._hull = pts
+        return self._hull
 
     @property
     def sdf(self) -> SDFGrid:
@@ -116,9 +130,11 @@ class ShapeGeometry:
 
 
 @dataclass
-class ShapeBody(RigidBody):
+class ShapeBody(PathBody):
     """The kinematic rigid body of a ``ShapeCollider`` in one step: infinite mass, at x
-    (the shape's centre) with orientation (identity for now), geometry in its own frame."""
+    (the shape's centre) with its orientation (the identity for one that does not turn),
+    geometry in its own frame; a turning one lands on its path's pose at the step's end
+    (``kinematics.PathBody``)."""
 
     geometry: ShapeGeometry | None = None
 
@@ -136,10 +152,12 @@ class ShapeBody(RigidBody):
         return self.geometry.extent
 
     def copy(self) -> "ShapeBody":
-        return ShapeBody(self.shape, self.mass, self.x.copy(), self.v.copy(),
-                         orientation=np.copy(self.orientation) if self.dim == 3 else self.orientation,
-                         omega=np.copy(self.omega) if self.dim == 3 else self.omega,
-                         geometry=self.geometry)
+        out = ShapeBody(self.shape, self.mass, self.x.copy(), self.v.copy(),
+                        orientation=np.copy(self.orientation) if self.dim == 3 else self.orientation,
+                        omega=np.copy(self.omega) if self.dim == 3 else self.omega,
+                        geometry=self.geometry)
+        out.end = self.end
+        return out
 
 
 @dataclass(frozen=True)
@@ -163,14 +181,27 @@ class ShapeCollider(MovingCollider):
     def hi(self) -> tuple[float, ...]:
         return tuple(self.centre(0.0) + self.geometry.hi)
 
-    def reach(self) -> np.ndarray:
-        """Half extents of its bounding box about its centre [m] (per axis)."""
-        return np.maximum(-self.geometry.lo, self.geometry.hi)
+    def reach(self, t: float = 0.0) -> np.ndarray:
+        """Half extents [m] (per axis) of a box about its centre that holds it at t: its own
+        bounding box's, or when it turns the largest |coordinate| of its turned hull."""
+        if not self.rotates:
+            return np.maximum(-self.geometry.lo, self.geometry.hi)
+        turned = self.geometry.hull @ rotation_matrix(self.orientation(t), self.dim).T
+        return np.abs(turned).max(axis=0)
 
     def body(self, t: float, dt: float) -> ShapeBody:
-        c0, c1 = self.centre(t), self.centre(t + dt)
-        v = (c1 - c0) / dt if dt > 0 else np.zeros(self.dim)
-        return ShapeBody(self.shape, np.inf, c0, v, geometry=self.geometry)
+        """The kinematic body for the step [t, t + dt], as ``MovingCollider.body``: the pose at
+        t, the chord velocity, and when it turns the mean angular velocity and the exact pose
+        at the step's end."""
+        if not self.rotates:
+            c0, c1 = self.centre(t), self.centre(t + dt)
+            v = (c1 - c0) / dt if dt > 0 else np.zeros(self.dim)
+            return ShapeBody(self.shape, np.inf, c0, v, geometry=self.geometry)
+        c0, o0, v, w, c1, o1 = self.path.step_motion(t, dt)
+        body = ShapeBody(self.shape, np.inf, c0, v, orientation=o0, omega=w,
+                         geometry=self.geometry)
+        body.end = (c1, o1)
+        return body
 
     def record(self) -> dict:
         rec = {"shape": self.shape, "start": self.start, **self.description}
@@ -178,4 +209,8 @@ class ShapeCollider(MovingCollider):
             rec["velocity"] = self.velocity
         if self.keyframes is not None:
             rec["keyframes"] = self.keyframes
+        if self.angular_velocity is not None:
+            rec["angular_velocity"] = self.angular_velocity
+        if self.pivot is not None:
+            rec["pivot"] = self.pivot
         return rec
