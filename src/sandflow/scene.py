@@ -17,7 +17,7 @@ import numpy as np
 
 from .solver.bodies import RigidBody, Shape
 from .solver.colliders import BoxCollider, MovingCollider
-from .solver.emitters import BoxRegion, Emitter, SphereRegion
+from .solver.emitters import BoxRegion, Emitter, ShapeRegion, SphereRegion
 from .solver.kinematics import orientation_columns
 from .solver.calibration import CalibrationRangeError
 from .solver.config import FLIP_BLENDS, FlipBlend, Material, SolverSettings, YieldSet
@@ -209,7 +209,7 @@ def parse_scene(data: dict, base: str | Path | None = None) -> Scene:
 
     sand = [_parse_shape_sand(i, item, size, h, base) if item.get("shape") in SHAPE_NAMES
             else _parse_sand(i, item, size) for i, item in enumerate(_array(data, "sand"))]
-    emitters = [_parse_emitter(i, item, size, end)
+    emitters = [_parse_emitter(i, item, size, end, h, base)
                 for i, item in enumerate(_array(data, "emitter"))]
     if not sand and not emitters:
         raise SceneError("no [[sand]] block: a scene needs at least one (or an [[emitter]])")
@@ -516,11 +516,17 @@ def _parse_collider(i, item, size, end):
 
 # ---------------------------------------------------------------------------- [[emitter]]
 
-def _parse_emitter(i, item, size, end):
+def _parse_emitter(i, item, size, end, h=None, base=None):
     """[[emitter]]: a region where packed sand appears at ``rate`` between ``start`` and
-    ``stop`` (``emitters``); its shape keys (and velocity) are a [[sand]] block's."""
+    ``stop`` (``emitters``); its shape keys (and velocity) are a [[sand]] block's (box, sphere,
+    polygon in 2D, mesh in 3D)."""
     table = f"[[emitter]] #{i + 1}"
     timing = {"rate", "start", "stop"}
+    if item.get("shape") in SHAPE_NAMES:
+        geom, record = _shape_geometry(table, item, size, h, base, extra={"velocity"} | timing)
+        dim = len(size)
+        velocity = _vector(table, "velocity", item.get("velocity", [0.0] * dim), dim)
+        return _emitter_timing(table, item, end, ShapeRegion(geom, record), velocity)
     try:
         block = _parse_sand(i, {k: v for k, v in item.items() if k not in timing}, size, table)
     except SceneError as exc:       # a key the shape does not know may be a near miss of ours
@@ -533,6 +539,11 @@ def _parse_emitter(i, item, size, end):
         region = BoxRegion(block["min"], block["max"])
     else:
         region = SphereRegion(block["center"], block["radius"])
+    return _emitter_timing(table, item, end, region, block["velocity"])
+
+
+def _emitter_timing(table, item, end, region, velocity):
+    """The [[emitter]] of ``region``: its rate, start and stop keys checked."""
     if "rate" not in item:
         raise SceneError(f"missing key {table} rate (packed sand [m^3/s; m^2/s in 2D])")
     rate = float(_number(table, "rate", item["rate"], low=0))
@@ -540,7 +551,7 @@ def _parse_emitter(i, item, size, end):
     stop = float(_number(table, "stop", item.get("stop", max(end, start))))
     if stop < start:
         raise SceneError(f"{table} stop = {stop:g}: must be >= start = {start:g} [s]")
-    return Emitter(region, block["velocity"], rate, start, stop)
+    return Emitter(region, velocity, rate, start, stop)
 
 
 # ---------------------------------------------------------------------------- polygon and mesh shapes

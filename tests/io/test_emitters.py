@@ -203,3 +203,36 @@ velocity = [0.0, 0.0, -0.3]
     emitted = len(fr[-1]["x"]) - len(fr[0]["x"])
     assert emitted == int(0.002 * 0.1 / 0.02 ** 3 + 1e-9)          # 25 grains
     assert np.array_equal(fr[-1]["id"], np.arange(len(fr[-1]["x"])))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_polygon_and_mesh_emitters_deliver_their_rate_from_inside_their_shape(dim):
+    """[[emitter]] shape = "polygon" (2D) / "mesh" (3D): every site lies inside the shape (2D:
+    the exact even-odd test; 3D: the mesh's signed-distance grid, accurate to 0.033 cells
+    near the surface, below 0.1 cell), and the sand delivered over [start, stop] is rate x
+    duration within 3%. Measured: 0.002 m^2 of 0.002 (2D), 1.0e-4 m^3 of 1.0e-4 (3D)."""
+    from pathlib import Path
+    from sandflow.scene import parse_scene
+    from sandflow.simulation import advance, build
+    if dim == 3:
+        mesh = Path(__file__).resolve().parents[2] / "scenes/meshes/sand_block.stl"
+        em = {"shape": "mesh", "file": str(mesh), "scale": 0.8, "translate": [0.15, 0.15, 0.2],
+              "rate": 0.0005, "stop": 0.2, "velocity": [0.0, 0.0, -0.3]}
+    else:
+        em = {"shape": "polygon", "vertices": [[0.1, 0.2], [0.2, 0.2], [0.15, 0.26]],
+              "rate": 0.01, "stop": 0.2}
+    scene = parse_scene({"domain": {"size": [0.3] * dim, "cell_size": 0.02},
+                         "time": {"end": 0.3}, "emitter": [em]})
+    model, state = build(scene)
+    emitter = model.emitters[0]
+    geom = emitter.region.geometry
+    sites = emitter.sites(model.seeding.spacing)
+    assert len(sites) > 0
+    if dim == 2:
+        from sandflow.solver import polygon
+        assert polygon.inside(geom.loops, sites - geom.centre).all()
+    else:
+        assert (geom.signed_distance(sites - geom.centre) < 0.1 * 0.02).all()
+    advance(model, state, 0.3)
+    delivered = state.count * model.seeding.spacing ** dim
+    assert abs(delivered - em["rate"] * 0.2) <= 0.03 * em["rate"] * 0.2, delivered

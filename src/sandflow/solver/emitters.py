@@ -43,7 +43,7 @@ class BoxRegion:
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(self.lo, float), np.asarray(self.hi, float)
 
-    def contains(self, p: np.ndarray) -> np.ndarray:
+    def contains(self, p: np.ndarray, spacing: float | None = None) -> np.ndarray:
         lo, hi = self.bounds()
         return np.all((p >= lo) & (p <= hi), axis=-1)
 
@@ -67,7 +67,7 @@ class SphereRegion:
         c = np.asarray(self.center, float)
         return c - self.radius, c + self.radius
 
-    def contains(self, p: np.ndarray) -> np.ndarray:
+    def contains(self, p: np.ndarray, spacing: float | None = None) -> np.ndarray:
         return np.linalg.norm(p - np.asarray(self.center, float), axis=-1) <= self.radius
 
     def volume(self) -> float:
@@ -76,6 +76,38 @@ class SphereRegion:
 
     def record(self) -> dict:
         return {"shape": self.shape, "center": self.center, "radius": self.radius}
+
+
+@dataclass(frozen=True)
+class ShapeRegion:
+    """The inside of a polygon (2D) or closed mesh (3D) (``shaped.ShapeGeometry``, placed in
+    the scene); ``description``: its scene keys (file, placement or loops), for the record."""
+
+    geometry: object
+    description: dict = field(default_factory=dict)
+
+    @property
+    def shape(self) -> Shape:
+        return self.geometry.kind
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        c = np.asarray(self.geometry.centre, float)
+        return c + self.geometry.lo, c + self.geometry.hi
+
+    def contains(self, p: np.ndarray, spacing: float | None = None) -> np.ndarray:
+        """Inside test: exact (even-odd or ray parity) at the points of a lattice of
+        ``spacing`` (``particles.lattice_in_box`` order, as ``Emitter.sites`` gives them), else
+        from the shape's signed-distance grid."""
+        if spacing is not None:
+            return self.geometry.inside_lattice(p, spacing)
+        return self.geometry.signed_distance(p - self.geometry.centre) < 0
+
+    def volume(self) -> float:
+        """[m^3] (area [m^2] in 2D)."""
+        return float(self.geometry.volume)
+
+    def record(self) -> dict:
+        return {"shape": self.shape, **self.description}
 
 
 @dataclass(frozen=True)
@@ -104,7 +136,7 @@ class Emitter:
     """region: where grains appear; velocity [m/s]; rate: packed volume per time [m^3/s]
     (area per time [m^2/s] in 2D); start, stop: the window [s] in which it emits."""
 
-    region: BoxRegion | SphereRegion
+    region: BoxRegion | SphereRegion | ShapeRegion
     velocity: tuple[float, ...]
     rate: float
     start: float
@@ -125,7 +157,7 @@ class Emitter:
         if spacing not in self._sites:
             lo, hi = self.region.bounds()
             pts = lattice_in_box(lo, hi, spacing)
-            self._sites[spacing] = np.ascontiguousarray(pts[self.region.contains(pts)])
+            self._sites[spacing] = np.ascontiguousarray(pts[self.region.contains(pts, spacing)])
         return self._sites[spacing]
 
     def record(self) -> dict:
