@@ -197,3 +197,38 @@ def test_missing_usd_core_is_one_line_naming_the_extra(tmp_path, usd_run, monkey
         lines = capsys.readouterr().err.strip().splitlines()
         assert len(lines) == 1 and "pip install sandflow[usd]" in lines[0], lines
     assert not (tmp_path / "out").exists()              # refused before the run started
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_turning_polygon_and_mesh_colliders_are_meshes_on_their_path(tmp_path, dim):
+    """A turning polygon (2D) / mesh (3D) collider is a Mesh gprim in its own frame under a
+    time-sampled Xform whose orient follows the frames' collider_q (2D: the turn about -y of
+    the upright stage) and whose points span the shape; the stage passes the validators."""
+    from pathlib import Path
+    from sandflow.io.usd import orientation
+    if dim == 3:
+        mesh = Path(__file__).resolve().parents[2] / "scenes/meshes/sand_block.stl"
+        col = {"shape": "mesh", "file": str(mesh), "translate": [0.15, 0.15, 0.0],
+               "angular_velocity": [0.0, 0.0, 2.0]}
+    else:
+        col = {"shape": "polygon", "vertices": [[0.1, 0.02], [0.2, 0.02], [0.15, 0.08]],
+               "angular_velocity": 2.0}
+    scene = {"domain": {"size": [0.3] * dim, "cell_size": 0.03}, "time": {"end": 0.1, "fps": 20},
+             "output": {"formats": ["npz", "usd"]},
+             "sand": [{"shape": "box", "min": [0.0] * (dim - 1) + [0.15],
+                       "max": [0.3] * (dim - 1) + [0.24]}],
+             "collider": [col]}
+    run(parse_scene(scene), tmp_path / "run", progress=False)
+    stage = Usd.Stage.Open(str(tmp_path / "run" / "sand.usdc"))
+    geom = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Colliders/collider_1/Geom"))
+    pts = np.array(geom.GetPointsAttr().Get())
+    assert len(pts) >= 3 and len(geom.GetFaceVertexCountsAttr().Get()) >= 1
+    assert np.allclose(pts.mean(axis=0)[[0, 2] if dim == 2 else [0, 1]], 0.0, atol=0.03)
+    orient = next(op for op in UsdGeom.Xformable(stage.GetPrimAtPath("/World/Colliders/collider_1"))
+                  .GetOrderedXformOps() if op.GetOpName() == "xformOp:orient")
+    last = read_frame(sorted((tmp_path / "run" / "frames").glob("*.npz"))[-1])
+    q = orient.Get(float(last["t"]) * 20)
+    want = orientation(last["collider_q"][0], dim)
+    assert np.allclose([q.GetReal(), *q.GetImaginary()], want, atol=1e-9)
+    assert abs(want[0]) < 0.999                         # it did turn
+    assert validation_errors(tmp_path / "run" / "sand.usdc") == []

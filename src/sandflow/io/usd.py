@@ -85,9 +85,10 @@ def orientation(q, dim: int) -> tuple[float, float, float, float]:
 class _Shape:
     """A body or collider: its prim path, gprim and extent."""
 
-    def __init__(self, path: str, shape: Shape, dim: int, radius=0.0, size=None):
+    def __init__(self, path: str, shape: Shape, dim: int, radius=0.0, size=None, geometry=None):
         self.path, self.shape, self.dim = path, Shape(shape), dim
         self.radius, self.size = float(radius), None if size is None else np.asarray(size, float)
+        self.geometry = geometry        # a polygon's or mesh's ``ShapeGeometry`` (own frame)
 
 
 def _define_shape(stage, UsdGeom, Gf, item: _Shape, cell_size: float):
@@ -106,6 +107,28 @@ def _define_shape(stage, UsdGeom, Gf, item: _Shape, cell_size: float):
             g.CreateAxisAttr(UsdGeom.Tokens.y)
             r, d2 = item.radius, depth / 2
             g.CreateExtentAttr([Gf.Vec3f(-r, -d2, -r), Gf.Vec3f(r, d2, r)])
+    elif item.shape in (Shape.MESH, Shape.POLYGON):
+        # the shape in its own frame (the Xform's ops place and turn it): a mesh's triangles;
+        # a polygon (2D, stood in the x-z plane) as one face through all its loops (the
+        # even-odd fill bridged into one path)
+        geom = item.geometry
+        g = UsdGeom.Mesh.Define(stage, item.path + "/Geom")
+        if item.shape == Shape.MESH:
+            points = np.asarray(geom.vertices, float)
+            counts = np.full(len(geom.triangles), 3)
+            indices = np.asarray(geom.triangles).ravel()
+        else:
+            from ..solver.polygon import bridged
+            path = bridged(geom.loops)
+            points = lift(path, 2)
+            counts, indices = np.array([len(path)]), np.arange(len(path))
+        from pxr import Vt          # loaded by load_pxr already
+        g.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(points, np.float32)))
+        g.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.asarray(counts, np.int32)))
+        g.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.asarray(indices, np.int32)))
+        g.CreateExtentAttr([Gf.Vec3f(*map(float, points.min(axis=0))),
+                            Gf.Vec3f(*map(float, points.max(axis=0)))])
+        g.CreateDoubleSidedAttr(item.shape == Shape.POLYGON)
     else:
         g = UsdGeom.Cube.Define(stage, item.path + "/Geom")
         g.CreateSizeAttr(1.0)
@@ -126,9 +149,13 @@ def scene_shapes(scene):
     cols = []
     for k, c in enumerate(scene.colliders):
         shape = getattr(c, "shape", Shape.BOX)
-        size = (np.asarray(c.hi, float) - np.asarray(c.lo, float)) if shape == Shape.BOX else None
+        size = None
+        if shape == Shape.BOX:      # a kinematic box's own size (its bounding box turns)
+            half = getattr(c, "half", None)
+            size = (2 * np.asarray(half, float) if half is not None
+                    else np.asarray(c.hi, float) - np.asarray(c.lo, float))
         cols.append(_Shape(f"/World/Colliders/collider_{k + 1}", shape, d,
-                           getattr(c, "radius", 0.0), size))
+                           getattr(c, "radius", 0.0), size, getattr(c, "geometry", None)))
     return bodies, cols
 
 
@@ -187,14 +214,15 @@ def write_usd(out_dir: str | Path, scene, frames, sources=None) -> Path:
             qj = src.orientation if bq is None else bq[j]
             translate.Set(Gf.Vec3d(*lift(xj, d)[0]), tc)
             orient.Set(Gf.Quatd(*orientation(qj, d)), tc)
-        cx = fr.get("collider_x")
+        cx, cq = fr.get("collider_x"), fr.get("collider_q")
         for j, (translate, orient) in enumerate(col_ops):
             col = scene.colliders[j]
             if count and not col.moves:
                 continue                        # static: one sample
             c = col.centre(0.0) if cx is None else cx[j]
             translate.Set(Gf.Vec3d(*lift(c, d)[0]), tc)
-            orient.Set(Gf.Quatd(1.0, 0.0, 0.0, 0.0), tc)
+            rest = 0.0 if d == 2 else (1.0, 0.0, 0.0, 0.0)
+            orient.Set(Gf.Quatd(*orientation(rest if cq is None else cq[j], d)), tc)
     if first is None:
         raise RunError(f"{out_dir}: no frames to write {USD_NAME} from")
     stage.SetStartTimeCode(first)
