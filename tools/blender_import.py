@@ -6,7 +6,9 @@ Reads DIR/summary.json and DIR/frames/*.npz with NumPy alone (Blender's Python h
 sandflow), and makes: the sand, a mesh with one vertex per grain animated by one shape key per
 frame, drawn by a Geometry Nodes modifier as points of the grain radius (the ``radius`` point
 attribute); each [[body]] and [[collider]] as an object (sphere / cube; a 2D disc a cylinder
-along y) keyframed at every frame (location, and the bodies' rotation). Frame k is Blender
+along y) keyframed at every frame (location, and the rotation of the bodies and of the turning
+colliders). Polygon and mesh colliders are not imported (it would need their files read in
+Blender): the USD stage (``formats = ["usd"]``) carries them as meshes. Frame k is Blender
 frame k + 1, the scene's fps the run's. A 2D run is stood upright in the x-z plane, as in the
 USD stage (docs/output-format.md): (x, y) -> (x, 0, y), 2D angles about -y.
 
@@ -98,13 +100,20 @@ def read_run(run_dir):
         rot = np.array([quaternion(f["body_q"][k], dim) for f in frames])
         out["objects"].append({"name": f"body_{k + 1}", "kind": kind, "radius": r, "size": size,
                                "location": loc, "rotation": rot})
+    out["skipped"] = []
     for k, item in enumerate(scene.get("collider", [])):
+        if item.get("shape") in ("polygon", "mesh"):
+            out["skipped"].append(f"collider_{k + 1}")      # the USD stage has them
+            continue
         kind, r, size = _shape(item, dim, cell)
         centres = [f["collider_x"][k] if "collider_x" in f else _centre(item) for f in frames]
+        turns = all("collider_q" in f for f in frames) and bool(frames)
+        rot = (np.array([quaternion(f["collider_q"][k], dim) for f in frames]) if turns
+               else None)
         out["objects"].append({"name": f"collider_{k + 1}", "kind": kind, "radius": r,
                                "size": size, "location": np.stack([lift(c, dim)[0]
                                                                    for c in centres]),
-                               "rotation": None})
+                               "rotation": rot})
     return out
 
 
@@ -167,8 +176,12 @@ def build_scene(run, out_path):
 
 def main(argv=None):
     args = parse_args(sys.argv if argv is None else argv)
-    build_scene(read_run(args.dir), args.out)
+    run = read_run(args.dir)
+    build_scene(run, args.out)
     print(f"blender_import: {args.out}")
+    if run["skipped"]:
+        print(f"blender_import: not imported (polygon / mesh colliders; the run's USD stage has "
+              f"them): {', '.join(run['skipped'])}")
 
 
 if __name__ == "__main__":

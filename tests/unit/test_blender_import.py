@@ -67,3 +67,23 @@ def test_blender_builds_the_scene(run_dir, tmp_path):
     subprocess.run(["blender", "--background", "--factory-startup", "--python", str(TOOL),
                     "--", str(run_dir), "--out", str(out)], check=True, timeout=600)
     assert out.stat().st_size > 0
+
+
+def test_read_run_turns_turning_colliders_and_skips_polygons(run_dir):
+    """A turning collider's rotation follows the frames' collider_q; a polygon collider is not
+    imported (named in ``skipped``) instead of failing the import."""
+    summary = json.loads((run_dir / "summary.json").read_text())
+    summary["scene"]["collider"].append({"shape": "polygon",
+                                         "vertices": [[0.0, 0.0], [0.1, 0.0], [0.05, 0.05]]})
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+    for k in range(2):
+        path = run_dir / "frames" / f"{k:05d}.npz"
+        with np.load(path) as d:
+            data = {key: d[key] for key in d.files}
+        data["collider_x"] = np.array([[0.3 - 0.025 * k, 0.1], [0.05, 0.02]])
+        data["collider_q"] = np.array([0.4 * k, 0.0])
+        np.savez(path, **data)
+    run = load_tool().read_run(run_dir)
+    assert run["skipped"] == ["collider_2"] and len(run["objects"]) == 2
+    w, x, y, z = run["objects"][1]["rotation"][1]
+    assert np.allclose([w, y], [np.cos(0.2), -np.sin(0.2)]) and x == z == 0
