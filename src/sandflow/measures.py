@@ -190,8 +190,9 @@ class RunFrames:
             if bodies and "body_v" in frame:
                 for b, bv in zip(bodies[len(bodies) - len(sc.bodies):], frame["body_v"]):
                     b.v = np.asarray(bv, float)
+            ids = np.asarray(frame["id"], np.int64) if "id" in frame else None
             self._states[index] = State(x=x, v=v, m=m, t=float(frame["t"]),
-                                        bodies=bodies[len(bodies) - len(sc.bodies):])
+                                        bodies=bodies[len(bodies) - len(sc.bodies):], id=ids)
         return self._states[index]
 
     @property
@@ -234,7 +235,12 @@ def _body_depth(run: RunFrames) -> float:
 
 
 def _mass_kept(run: RunFrames) -> float:
-    return float(run.last.m.sum() / run.first.m.sum())
+    """Mass of the last frame over the first frame's plus that of the grains emitted after it
+    (ids the first frame lacks): 1 when no grain was lost; nan for a run without sand."""
+    first, last = run.first, run.last
+    emitted = last.m[~np.isin(last.id, first.id)].sum()
+    total = first.m.sum() + emitted
+    return float(last.m.sum() / total) if total > 0 else float("nan")
 
 
 MEASURES: dict[str, Measure] = {m.name: m for m in (
@@ -249,7 +255,8 @@ MEASURES: dict[str, Measure] = {m.name: m for m in (
     Measure("body_depth", "m", "depth of the first body's bottom (a sphere) in the last frame "
             "below the first frame's sand surface away from it (``surface_height``)",
             _body_depth),
-    Measure("mass_kept", "", "particle mass in the last frame over the first frame's",
+    Measure("mass_kept", "", "particle mass in the last frame over the first frame's and the "
+            "emitted grains' (1: nothing lost)",
             _mass_kept),
 )}
 """The measures of ``sandflow measure`` and ``sandflow sweep --measure``, by name."""

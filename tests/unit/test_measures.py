@@ -90,3 +90,16 @@ def test_measure_on_the_command_line(tiny_run, capsys):
     assert "unknown" in capsys.readouterr().err
     with pytest.raises(MeasureError, match="no \\[\\[body\\]\\]"):
         measure(tiny_run, ["body_depth"])
+
+
+def test_mass_kept_counts_the_emitted_grains(tmp_path):
+    """A pour (no sand at t = 0, an emitter) keeps all its mass: 1, not a division by zero or
+    the growth of the particle count."""
+    from sandflow.scene import parse_scene
+    from sandflow.simulation import run
+    scene = parse_scene({"domain": {"size": [0.2, 0.2], "cell_size": 0.02},
+                         "time": {"end": 0.1, "fps": 20},
+                         "emitter": [{"shape": "box", "min": [0.08, 0.12], "max": [0.12, 0.16],
+                                      "rate": 0.01}]})
+    run(scene, tmp_path / "pour", progress=False)
+    assert measure(tmp_path / "pour", ["mass_kept"])["mass_kept"] == 1.0
