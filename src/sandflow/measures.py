@@ -124,8 +124,9 @@ def deposit(model: Model, state: State, fraction: float = RUNOUT_FRACTION) -> di
     else:
         i = thin[0]
         front = float(x[i - 1] + (Hc[i - 1] - eps) / (Hc[i - 1] - Hc[i]) * h)
-    return {"front": front, "q999": float(np.quantile(state.x[:, 0], 0.999)),
-            "farthest": float(state.x[:, 0].max()), "H_inf": float(Hc.max()),
+    xs = state.x[:, 0]
+    return {"front": front, "q999": float(np.quantile(xs, 0.999)) if len(xs) else float("nan"),
+            "farthest": float(xs.max()) if len(xs) else float("nan"), "H_inf": float(Hc.max()),
             "x": x, "H": Hc, "touches_wall": bool(Hc[-1] >= eps)}
 
 

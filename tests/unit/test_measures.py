@@ -103,3 +103,19 @@ def test_mass_kept_counts_the_emitted_grains(tmp_path):
                                       "rate": 0.01}]})
     run(scene, tmp_path / "pour", progress=False)
     assert measure(tmp_path / "pour", ["mass_kept"])["mass_kept"] == 1.0
+
+
+def test_every_measure_of_a_pour_that_starts_empty_is_a_value_or_a_clear_refusal(tmp_path, capsys):
+    """A pour's first frame has no grain: each measure gives a number (nan where the measure
+    has no meaning) or, for body_depth, exit 2 with one line; never a traceback."""
+    scene = parse_scene({"domain": {"size": [0.2, 0.2], "cell_size": 0.02},
+                         "time": {"end": 0.1, "fps": 20},
+                         "emitter": [{"shape": "box", "min": [0.08, 0.12], "max": [0.12, 0.16],
+                                      "rate": 0.01}]})
+    from sandflow.simulation import run
+    run(scene, tmp_path / "pour", progress=False)
+    for name in sorted(MEASURES):
+        code = cli.main(["measure", str(tmp_path / "pour"), "--measure", name])
+        out, err = capsys.readouterr()
+        assert (code, name == "body_depth") in ((0, False), (2, True)), (name, code, err)
+        assert "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
