@@ -132,3 +132,18 @@ def test_a_body_written_under_the_old_module_name_resumes(tmp_path):
         kind["fields"][name] = "float"
     back = _decode({"list": [kind]}, "b", arrays)[0]
     assert type(back) is RigidBody and [getattr(back, n) for n in fields] == list(map(float, range(len(fields))))
+
+
+def test_a_2d_body_round_trips_with_its_array_shapes(tmp_path):
+    """A 2D body's 0-d arrays (its moment of inertia) come back 0-d, not as 1-element arrays
+    (which made the mass matrix take a scalar from a 1-d array after every resume)."""
+    from sandflow.solver.bodies import RigidBody
+    body = RigidBody("sphere", 2.0, np.array([0.1, 0.2]), np.zeros(2), radius=0.03)
+    st = State(x=np.zeros((2, 2)), v=np.zeros((2, 2)), m=np.ones(2), bodies=[body])
+    save_checkpoint(tmp_path, 0, st, {})
+    back = load_checkpoint(tmp_path).state.bodies[0]
+    for f in dataclasses.fields(RigidBody):
+        a, b = getattr(body, f.name), getattr(back, f.name)
+        if isinstance(a, np.ndarray):
+            assert a.shape == b.shape and np.array_equal(a, b), f.name
+    assert np.array_equal(back.mass_matrix_inverse(), body.mass_matrix_inverse())

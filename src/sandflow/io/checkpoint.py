@@ -99,8 +99,9 @@ def _encode(value, name: str, arrays: dict):
 def _decode(kind, name: str, arrays: dict):
     if kind == "none":
         return None
-    if kind == "array":
-        return np.ascontiguousarray(arrays[name])
+    if kind == "array":             # as saved, shape included (ascontiguousarray makes 0-d 1-d)
+        arr = arrays[name]
+        return arr.copy() if arr.ndim == 0 else np.ascontiguousarray(arr)
     if kind == "int":
         return int(arrays[name])
     if kind == "float":
