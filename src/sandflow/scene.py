@@ -428,6 +428,18 @@ def _spin(table, item, dim):
     return w, pivot
 
 
+def _path(table, item, dim):
+    """A [[collider]]'s path keys: (keyframes, velocity, angular_velocity, pivot, whether it
+    turns at a constant rate); velocity and keyframes exclude each other."""
+    if "velocity" in item and "keyframes" in item:
+        raise SceneError(f"{table}: give velocity or keyframes, not both")
+    keyframes = _keyframes(table, item["keyframes"], dim) if "keyframes" in item else None
+    velocity = _vector(table, "velocity", item["velocity"], dim) if "velocity" in item else None
+    spin, pivot = _spin(table, item, dim)
+    turns = spin is not None and bool(np.any(np.asarray(spin) != 0))
+    return keyframes, velocity, spin, pivot, turns
+
+
 def _check_path_inside(table, key, col, size, end, turns):
     """A collider that cannot be stopped must not be driven into the domain's walls. Its
     bounding box is checked where a translating path turns (piecewise linear: the extremes are
@@ -458,12 +470,7 @@ def _parse_collider(i, item, size, end):
     else:
         raise SceneError(f"{table} shape = {shape!r}: must be \"box\", \"sphere\", "
                          f"\"polygon\" (2D) or \"mesh\" (3D)")
-    if "velocity" in item and "keyframes" in item:
-        raise SceneError(f"{table}: give velocity or keyframes, not both")
-    keyframes = _keyframes(table, item["keyframes"], dim) if "keyframes" in item else None
-    velocity = _vector(table, "velocity", item["velocity"], dim) if "velocity" in item else None
-    spin, pivot = _spin(table, item, dim)
-    turns = spin is not None and bool(np.any(np.asarray(spin) != 0))
+    keyframes, velocity, spin, pivot, turns = _path(table, item, dim)
     placed = [k for k in ("min", "max", "center") if k in item]
     if keyframes is not None and placed:
         raise SceneError(f"{table} {placed[0]}: with keyframes the keyframes place the collider; "
@@ -696,12 +703,7 @@ def _parse_shape_collider(i, item, size, end, h, base):
     dim = len(size)
     geom, record = _shape_geometry(table, item, size, h, base,
                                    extra={"velocity", "keyframes", "angular_velocity", "pivot"})
-    if "velocity" in item and "keyframes" in item:
-        raise SceneError(f"{table}: give velocity or keyframes, not both")
-    keyframes = _keyframes(table, item["keyframes"], dim) if "keyframes" in item else None
-    velocity = _vector(table, "velocity", item["velocity"], dim) if "velocity" in item else None
-    spin, pivot = _spin(table, item, dim)
-    turns = spin is not None and bool(np.any(np.asarray(spin) != 0))
+    keyframes, velocity, spin, pivot, turns = _path(table, item, dim)
     start = tuple(keyframes[0][1:1 + dim]) if keyframes is not None else tuple(geom.centre)
     col = ShapeCollider(item["shape"], start, velocity=velocity, keyframes=keyframes,
                         angular_velocity=spin, pivot=pivot, geometry=geom, description=record)

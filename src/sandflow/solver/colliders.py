@@ -146,15 +146,26 @@ class MovingCollider:
         the step lands on the path (a turning one exactly: ``kinematics.PathBody``); infinite
         mass (M^-1 = 0)."""
         half = None if self.half is None else np.asarray(self.half, float)
+        return self.path_body(t, dt, RigidBody, PathBody, radius=self.radius, half=half)
+
+    def path_body(self, t: float, dt: float, still, turning, **shape) -> RigidBody:
+        """``body``'s motion for a body class: ``still(shape, inf, c(t), v, **shape)`` when it
+        does not turn, else ``turning(...)`` (a ``PathBody``) with the orientation at t, the
+        mean angular velocity and the exact pose at t + dt as its ``end``."""
         if not self.rotates:
             c0, c1 = self.centre(t), self.centre(t + dt)
             v = (c1 - c0) / dt if dt > 0 else np.zeros(self.dim)
-            return RigidBody(self.shape, np.inf, c0, v, radius=self.radius, half=half)
+            return still(self.shape, np.inf, c0, v, **shape)
         c0, o0, v, w, c1, o1 = self.path.step_motion(t, dt)
-        body = PathBody(self.shape, np.inf, c0, v, radius=self.radius, half=half,
-                        orientation=o0, omega=w)
+        body = turning(self.shape, np.inf, c0, v, orientation=o0, omega=w, **shape)
         body.end = (c1, o1)
         return body
+
+    def path_record(self) -> dict:
+        """The path's scene keys (those given), for the run's effective scene record."""
+        keys = {"velocity": self.velocity, "keyframes": self.keyframes,
+                "angular_velocity": self.angular_velocity, "pivot": self.pivot}
+        return {k: v for k, v in keys.items() if v is not None}
 
     def record(self) -> dict:
         """The collider's scene keys, for the run's effective scene record."""
@@ -163,15 +174,7 @@ class MovingCollider:
             rec["size"] = tuple(2 * h for h in self.half)
         else:
             rec["radius"] = self.radius
-        if self.velocity is not None:
-            rec["velocity"] = self.velocity
-        if self.keyframes is not None:
-            rec["keyframes"] = self.keyframes
-        if self.angular_velocity is not None:
-            rec["angular_velocity"] = self.angular_velocity
-        if self.pivot is not None:
-            rec["pivot"] = self.pivot
-        return rec
+        return {**rec, **self.path_record()}
 
 
 def solid_cells(grid: Grid, colliders) -> np.ndarray:

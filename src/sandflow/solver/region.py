@@ -16,9 +16,9 @@ domain (issue 14). ``Region.keep`` stores a problem's packed unknowns, ``Region.
 next region's problem its start: the stored values where the two boxes overlap, zero elsewhere
 (exactly what pasting into a whole-domain array of zeros and cropping it would give, which is
 how the warm starts were carried before; ``RegionArrays.whole`` still gives that array, for
-readers of a state). Each problem's ``layouts`` say where its parts lie. ``crop_packed`` /
-``paste_packed`` and ``crop_cells`` / ``paste_cells`` convert whole-domain arrays (a state from
-a checkpoint written before the region arrays).
+readers of a state). Each problem's ``layouts`` say where its parts lie. A state from a
+checkpoint written before the region arrays holds whole-domain arrays: ``Model.warm_start``
+keeps them as the whole domain's ``RegionArrays``.
 """
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ from .friction import FrictionProblem
 from .friction_cone import ConeFrictionProblem
 from .grid import Grid, SolidMask
 from .pressure import PressureProblem
-from .state import RegionArrays
+from .state import RegionArrays, overlap_into
 
 
 @dataclass
@@ -101,42 +101,9 @@ class Region:
         array of the region's shape for ``kept.kind == "cells"``)."""
         shapes = [self.grid.shape] if kept.kind == "cells" else local.packing.shapes
         layouts = [()] if kept.kind == "cells" else local.layouts
-        out = []
-        for arr, extra, shape in zip(kept.parts, layouts, shapes):
-            part = np.zeros(shape)
-            dst, src = [], []
-            for k, (a, b, ka, kb) in enumerate(zip(self.lo, self.hi, kept.lo, kept.hi)):
-                e = 1 if k in extra else 0
-                lo, hi = max(a, ka), min(b, kb) + e
-                if hi <= lo:
-                    break
-                dst.append(slice(lo - a, hi - a))
-                src.append(slice(lo - ka, hi - ka))
-            else:
-                lead = (slice(None),) * (part.ndim - self.grid.dim)
-                part[lead + tuple(dst)] = arr[lead + tuple(src)]
-            out.append(part)
+        out = [overlap_into(arr, extra, kept.lo, kept.hi, self.lo, self.hi, shape)
+               for arr, extra, shape in zip(kept.parts, layouts, shapes)]
         return out[0] if kept.kind == "cells" else np.concatenate([p.ravel() for p in out])
-
-    def crop_packed(self, vec: np.ndarray, whole, local) -> np.ndarray:
-        """The packed unknowns ``vec`` of the whole-domain problem ``whole`` cut down to the
-        region's problem ``local`` of the same kind (``self.pressure`` or ``self.friction``)."""
-        parts = whole.packing.unpack(vec)
-        return local.packing.pack(self.crop(parts, local.layouts))
-
-    def paste_packed(self, vec: np.ndarray, local, whole) -> np.ndarray:
-        """The packed unknowns ``vec`` of the region's problem ``local`` as those of the
-        whole-domain problem ``whole``, zero outside the region."""
-        parts = local.packing.unpack(vec)
-        return whole.packing.pack(self.paste(parts, local.layouts, whole.packing.shapes))
-
-    def crop_cells(self, full: np.ndarray) -> np.ndarray:
-        """A whole-domain cell array cut down to the region."""
-        return self.crop([full], [()])[0]
-
-    def paste_cells(self, arr: np.ndarray, full_shape) -> np.ndarray:
-        """A cell array of the region as a whole-domain one of ``full_shape``, zero outside."""
-        return self.paste([arr], [()], [full_shape])[0]
 
 
 class RegionCache:

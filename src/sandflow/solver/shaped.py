@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import polygon
-from .bodies import RigidBody, Shape
+from .bodies import Shape
 from .colliders import MovingCollider
 from .kinematics import PathBody, rotation_matrix
 from .mesh_geometry import SDFGrid, node_grid
@@ -193,24 +193,8 @@ class ShapeCollider(MovingCollider):
         """The kinematic body for the step [t, t + dt], as ``MovingCollider.body``: the pose at
         t, the chord velocity, and when it turns the mean angular velocity and the exact pose
         at the step's end."""
-        if not self.rotates:
-            c0, c1 = self.centre(t), self.centre(t + dt)
-            v = (c1 - c0) / dt if dt > 0 else np.zeros(self.dim)
-            return ShapeBody(self.shape, np.inf, c0, v, geometry=self.geometry)
-        c0, o0, v, w, c1, o1 = self.path.step_motion(t, dt)
-        body = ShapeBody(self.shape, np.inf, c0, v, orientation=o0, omega=w,
-                         geometry=self.geometry)
-        body.end = (c1, o1)
-        return body
+        return self.path_body(t, dt, ShapeBody, ShapeBody, geometry=self.geometry)
 
     def record(self) -> dict:
-        rec = {"shape": self.shape, "start": self.start, **self.description}
-        if self.velocity is not None:
-            rec["velocity"] = self.velocity
-        if self.keyframes is not None:
-            rec["keyframes"] = self.keyframes
-        if self.angular_velocity is not None:
-            rec["angular_velocity"] = self.angular_velocity
-        if self.pivot is not None:
-            rec["pivot"] = self.pivot
-        return rec
+        return {"shape": self.shape, "start": self.start, **self.description,
+                **self.path_record()}

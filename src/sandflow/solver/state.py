@@ -6,6 +6,25 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+def overlap_into(arr, extra, src_lo, src_hi, dst_lo, dst_hi, dst_shape) -> np.ndarray:
+    """An array of ``dst_shape`` over the cell box [dst_lo, dst_hi) holding ``arr`` (laid over
+    [src_lo, src_hi)) where the two boxes overlap and zero elsewhere; ``extra``: the axes on
+    which both are node-aligned (one more entry along them; boxes that only touch share their
+    common nodes). Leading component axes are kept."""
+    out = np.zeros(dst_shape)
+    dst, src = [], []
+    for k, (a, b, ka, kb) in enumerate(zip(dst_lo, dst_hi, src_lo, src_hi)):
+        e = 1 if k in extra else 0
+        lo, hi = max(a, ka), min(b, kb) + e
+        if hi <= lo:
+            return out
+        dst.append(slice(lo - a, hi - a))
+        src.append(slice(lo - ka, hi - ka))
+    lead = (slice(None),) * (out.ndim - len(dst_lo))
+    out[lead + tuple(dst)] = arr[lead + tuple(src)]
+    return out
+
+
 @dataclass
 class RegionArrays:
     """Arrays laid out over the cell box [lo, hi) of the grid: ``parts[i]`` is node-aligned on
@@ -24,15 +43,11 @@ class RegionArrays:
     def whole(self, shape) -> list[np.ndarray]:
         """The parts as arrays over the whole grid of cell shape ``shape``, zero outside the
         box."""
-        out = []
-        for arr, extra in zip(self.parts, self.layouts):
-            full = np.zeros(arr.shape[:arr.ndim - len(shape)]
-                            + tuple(n + (1 if k in extra else 0) for k, n in enumerate(shape)))
-            lead = (slice(None),) * (arr.ndim - len(shape))
-            full[lead + tuple(slice(a, b + (1 if k in extra else 0))
-                              for k, (a, b) in enumerate(zip(self.lo, self.hi)))] = arr
-            out.append(full)
-        return out
+        whole_lo = (0,) * len(shape)
+        return [overlap_into(arr, extra, self.lo, self.hi, whole_lo, tuple(shape),
+                             arr.shape[:arr.ndim - len(shape)]
+                             + tuple(n + (1 if k in extra else 0) for k, n in enumerate(shape)))
+                for arr, extra in zip(self.parts, self.layouts)]
 
     def same(self, other: "RegionArrays | None") -> bool:
         """Bitwise equality (box, kind and every entry)."""
