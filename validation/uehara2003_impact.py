@@ -32,8 +32,7 @@ import time
 
 import numpy as np
 
-from sandflow.solver.calibration import PILE_ANGLE_TABLE_3D
-from sandflow.solver.config import SolverSettings
+from sandflow.solver.config import Material
 
 from sandflow.measures import column_heights, surface_height
 
@@ -46,10 +45,13 @@ G = 9.81
 GAP = 0.002                 # sphere bottom above the surface at the start [m]
 PACKING = 0.6               # rho_g = rho_max / PACKING: grain density in Uehara's prefactor
 ALPHA = 0.494               # the scene's [material] alpha
-# mu = tan(repose angle) in Uehara's prefactor: the 3D pile angle of this alpha with the default
-# solver (calibration.PILE_ANGLE_TABLE_3D; the scene's alpha came from friction_angle = 23 through the
-# 2D calibration, which 3D piles do not reach)
-FRICTION_ANGLE = float(np.interp(ALPHA, *zip(*PILE_ANGLE_TABLE_3D[SolverSettings.flip_ratio])))
+# mu = tan(repose angle) in Uehara's prefactor: the friction coefficient of the scene's yield set,
+# the cone (the default): sqrt(J2) <= mu p with mu = sqrt(3/2) alpha, the angle atan(mu) at which a
+# flowing layer arrests (validation.inclined_layer) and what `friction_angle` maps to. (Until
+# session 10 this was the box's measured 3D pile angle, calibration.PILE_ANGLE_TABLE_3D, 25.5 deg
+# with FLIP 0.95, although the runs use the cone; the cone's round 3D piles stand at 35-36 deg at
+# alpha = 0.5, validation.repose.)
+FRICTION_ANGLE = math.degrees(math.atan(Material(alpha=ALPHA).mu))
 UEHARA_PREFACTOR = 0.14
 STOP_FRACTION = 0.05        # stopped: speed below this fraction of v0
 POST_STOP = 0.04            # run on after the stop [s]
@@ -450,8 +452,8 @@ def _section(res, ok, f, mu, cfg, c_model, c_ref, conv=(), notes=()):
     L = ["## Sphere impact (3D, Uehara et al. 2003)\n",
          f"Scene `validation/scenes/{SCENE}.toml`, analysis `validation/uehara2003_impact.py`. "
          f"A sphere falls onto a bed {cfg['width'] / h:.0f} x {cfg['width'] / h:.0f} cells wide and "
-         f"{cfg['bed'] / h:.0f} cells deep (h = {h:g} m, alpha = {ALPHA:g}: 3D pile angle "
-         f"{FRICTION_ANGLE:.1f} deg, default FLIP solver); it starts {GAP * 1000:g} mm above the surface "
+         f"{cfg['bed'] / h:.0f} cells deep (h = {h:g} m, alpha = {ALPHA:g}, the cone: mu = "
+         f"sqrt(3/2) alpha = tan {FRICTION_ANGLE:.1f} deg, default FLIP solver); it starts {GAP * 1000:g} mm above the surface "
          "with the speed of the whole fall. d is the depth of the sphere's bottom below the "
          "initial free surface (Uehara et al.'s measure) when its speed first drops below "
          f"{STOP_FRACTION:.0%} of the impact speed v0; H = h_drop + d. "
@@ -506,7 +508,10 @@ def _section(res, ok, f, mu, cfg, c_model, c_ref, conv=(), notes=()):
         "the 1/3 power of total drop distance\"); the stopping time \"a factor of three longer "
         "than d/v0\" is Ambroso, Kamien & Durian 2005 (PRE 72, 041305, arXiv cond-mat/0503454; "
         "abstracts as listed at http://arxiver.lazybrains.com/author/518563). "
-        "The prefactor 0.14/mu (mu = tan of the repose angle, rho_g the grains' density) is "
+        "The prefactor 0.14/mu (mu = tan of the repose angle, rho_g the grains' density; here mu "
+        "is the cone's own coefficient sqrt(3/2) alpha, the arrest angle's tangent, which is "
+        "what `friction_angle` sets; the model's round 3D piles stand steeper, 35-36 deg at "
+        "alpha = 0.5, validation.repose) is "
         "quoted from REFERENCES.md; it was not found in a source reachable here, so its row is "
         "for information only, as is the choice rho_g = rho_max / 0.6.\n"
         "- The experiments used loose, uncompacted beds (packing about 0.59); here the bed is at "
