@@ -95,6 +95,44 @@ def test_solve_on_support_equals_solve_over_all_unknowns(monkeypatch):
             assert np.allclose(a, b, rtol=0, atol=1e-7)
 
 
+@pytest.mark.parametrize("yield_set", ["box", "cone"])
+@pytest.mark.parametrize("shape", [(9, 7), (6, 5, 7)])
+def test_stencil_support_path_takes_the_iterates_of_the_solve_over_all_unknowns(shape,
+                                                                               yield_set):
+    """The support path by the stencil (vectors on the loaded unknowns, the region's stencil on
+    a vector 0 off them) is the solve over all unknowns bit for bit: its sums skip only terms
+    that are exactly 0, in the same order. Same iterations, residual and flux."""
+    from sandflow.solver.friction_cone import ConeFrictionProblem
+    fp, p, p_wall, q_p = _friction_case(shape, 4)
+    if yield_set == "cone":
+        fp = ConeFrictionProblem(fp.mask)
+    m = fp.bounds(0.5, p, p_wall)
+    assert 0.1 < np.count_nonzero(m) / m.size < 0.9
+    x0 = np.random.default_rng(5).standard_normal(fp.packing.size) * 0.1
+    kw = dict(tol=1e-13, max_iter=5000)
+    full, q_full = fp.solve(q_p, 0.5, p, p_wall, x0, support=False, **kw)
+    part, q_part = fp.solve(q_p, 0.5, p, p_wall, x0, support="stencil", **kw)
+    assert full.iterations == part.iterations > 30
+    assert full.residual == part.residual
+    assert np.array_equal(full.x, part.x)
+    for a, b in zip(q_full, q_part):
+        assert np.array_equal(a, b)
+
+
+def test_support_path_choice():
+    """CSR for few loaded unknowns, the stencil on the support in between, all unknowns when
+    nearly all are loaded; with bodies the stencil on the support or all unknowns."""
+    from sandflow.solver import friction
+    fp, *_ = _friction_case((6, 5, 7), 0)
+    lo, mid = friction.SUPPORT_FRACTION_MAX[3], friction.STENCIL_SUPPORT_MAX[3]
+    assert fp.support_path(lo / 2, False) == "csr"
+    assert fp.support_path(lo / 2, True) == "stencil"
+    assert fp.support_path(lo / 2, True, compiled=False) == "all"
+    if mid > lo:
+        assert fp.support_path((lo + mid) / 2, False) == "stencil"
+    assert fp.support_path(1.0, False) == ("stencil" if mid >= 1.0 else "all")
+
+
 def test_traceless_projection_of_clipped_triples():
     """Far-out points: one entry at +m, one at -m, or both (x = (m, 0, -m) up to order). The
     projection is clip(y - lam, -m, m) with h(lam) = sum clip(y - lam, -m, m) = 0; reference lam

@@ -153,17 +153,16 @@ def _clarabel_solution(cp, q_p, m):
 
 
 @pytest.mark.parametrize("shape", [(8, 7), (5, 5, 5)])
-@pytest.mark.parametrize("support", [True, False])
-def test_cone_solve_matches_clarabel(shape, support, monkeypatch):
-    """The FISTA solve (on the support by CSR, or over all unknowns by the stencil) reaches the
-    conic solver's optimum: the same objective and the same face flux (unique: the objective is
-    strictly convex in G v), feasible, and the KKT conditions hold per ball."""
-    from sandflow.solver import friction
-    monkeypatch.setitem(friction.SUPPORT_FRACTION_MAX, len(shape), 1.0 if support else 0.0)
+@pytest.mark.parametrize("support", ["csr", "stencil", False])
+def test_cone_solve_matches_clarabel(shape, support):
+    """The FISTA solve (on the support by CSR or by the stencil, or over all unknowns by the
+    stencil) reaches the conic solver's optimum: the same objective and the same face flux
+    (unique: the objective is strictly convex in G v), feasible, and the KKT conditions hold per
+    ball."""
     cp, p, p_wall, q_p = _case(shape)
     alpha = 0.4
     res, q = cp.solve(q_p, alpha, p, p_wall, np.zeros(cp.packing.size), tol=1e-11,
-                      max_iter=200000)
+                      max_iter=200000, support=support)
     m = cp.bounds(alpha, p, p_wall)
     x_ref, f_ref = _clarabel_solution(cp, q_p, m)
     qf = np.concatenate([f.ravel() for f in q])

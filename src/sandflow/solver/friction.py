@@ -144,7 +144,18 @@ the matrix outgrows the cache) against 2.5-3 ns per unknown for the stencil kern
 path's whole loop is compiled (``SupportOperator.solve``). With bodies the same fractions, after
 the inert unknowns are fixed (there the support path runs the stencil on a vector that is 0 off
 the support, ``solve_coupled``): ``bodies_3d``'s coupled QPs, 35% loaded, 0.157 vs 0.231 ms/it;
-``spheres_impact_2d``'s, 62% loaded (above 2D's 0.3), forced onto the support 26.9 vs 26.4 us/it."""
+``spheres_impact_2d``'s, 62% loaded (above 2D's 0.3), forced onto the support 26.9 vs 26.4 us/it.
+(These compared the CSR product with the stencil over all unknowns; above this fraction a QP
+without bodies now runs the stencil on its support, ``STENCIL_SUPPORT_MAX``.)"""
+
+
+STENCIL_SUPPORT_MAX = {2: 0.8, 3: 1.0}
+"""Per dimension, without bodies: above ``SUPPORT_FRACTION_MAX`` and up to this fraction of
+loaded unknowns the friction QP's vectors live on the support and its product is the region's
+stencil on a vector 0 off it (``FrictionProblem.support_path``; bitwise the solve over all
+unknowns). Measured (``benchmarks/bench_friction_paths.py``, ms per iteration, all unknowns vs
+stencil on the support): 3D cone 40-49% loaded 3.4 vs 1.7-2.7, 3D box 59% 0.88 vs 0.70; 2D cone
+57% 0.101 vs 0.087, 2D box 84% 0.077 vs 0.078, 89% 0.132 vs 0.144 (so 2D stops at 0.8)."""
 
 
 class SupportOperator:
@@ -374,7 +385,9 @@ class FrictionProblem:
         holds air) when at most ``SUPPORT_FRACTION_MAX`` of them are (with ``coupled``: after
         the inert ones are fixed to 0; then only if ``compiled``). compiled: with ``coupled``,
         run ``qp.apgd``'s loop compiled (on the support or ``solve_coupled``; the same
-        iterates), else the Python ``qp.apgd`` over all unknowns. phi, wall_mu: see ``bounds``;
+        iterates), else the Python ``qp.apgd`` over all unknowns. support = True chooses by
+        ``support_path``; "csr", "stencil" (the two support paths) or False (all unknowns)
+        force one. phi, wall_mu: see ``bounds``;
         bounds_out: a list that receives the bounds used."""
         m = self.bounds(alpha, p_cell, p_wall, phi=phi, wall_mu=wall_mu)
         if bounds_out is not None:
@@ -383,10 +396,12 @@ class FrictionProblem:
         if coupled is not None:
             m[coupled.inert] = 0.0
             lipschitz += coupled.norm_on(m > 0)
-        few_loaded = np.count_nonzero(m) <= SUPPORT_FRACTION_MAX[self.mask.grid.dim] * m.size
-        if support and few_loaded and (coupled is None or compiled):
+        path = self.support_path(np.count_nonzero(m) / max(m.size, 1), coupled is not None,
+                                 compiled) if support is True else (support or "all")
+        if path != "all":
             res = self._solve_on_support(q_p, m, x0, tol=tol, rtol=rtol, max_iter=max_iter,
-                                         coupled=coupled, lipschitz=lipschitz)
+                                         coupled=coupled, lipschitz=lipschitz,
+                                         csr=path == "csr")
         elif (coupled is not None or self.ball_k > 0) and compiled:
             # the cone (``friction_cone``) always runs its compiled loop: its product composes
             # three kernels, whose temporaries the loop allocates once
@@ -449,19 +464,36 @@ class FrictionProblem:
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used))
 
-    def _solve_on_support(self, q_p, m, x0, *, tol, rtol=0.0, max_iter, coupled=None,
-                          lipschitz=None) -> QPResult:
-        """The QP over the unknowns of positive bound only (without ``coupled``: by
-        ``SupportOperator``, b_S = G_S^T q_p); the others are 0. The diagonal triples keep
-        their three-block layout (a cell's three entries share one bound, so they are in or out
-        together; so are the inert unknowns of ``coupled``).
+    def support_path(self, loaded: float, coupled: bool, compiled: bool = True) -> str:
+        """Which product a QP with this fraction of loaded unknowns (positive bound) runs on:
+        "csr" (``SupportOperator``, the CSR normal product of the support's columns), "stencil"
+        (the region's stencil on a vector that is 0 off the support, the solver's vectors on the
+        support only) or "all" (every unknown). Without bodies: "csr" up to
+        ``SUPPORT_FRACTION_MAX``, "stencil" up to ``STENCIL_SUPPORT_MAX``, else "all"; with
+        ``coupled`` "stencil" up to ``SUPPORT_FRACTION_MAX`` (only ``compiled``), else "all"."""
+        dim = self.mask.grid.dim
+        if coupled:
+            return "stencil" if compiled and loaded <= SUPPORT_FRACTION_MAX[dim] else "all"
+        if loaded <= SUPPORT_FRACTION_MAX[dim]:
+            return "csr"
+        return "stencil" if loaded <= STENCIL_SUPPORT_MAX[dim] else "all"
 
-        With ``coupled`` (``solve_coupled`` on S) the matrix is A2_SS + (D^T E D)_SS (the
+    def _solve_on_support(self, q_p, m, x0, *, tol, rtol=0.0, max_iter, coupled=None,
+                          lipschitz=None, csr=True) -> QPResult:
+        """The QP over the unknowns of positive bound only (without ``coupled`` and with
+        ``csr``: by ``SupportOperator``, b_S = G_S^T q_p); the others are 0. The diagonal
+        triples keep their three-block layout (a cell's three entries share one bound, so they
+        are in or out together; so are the inert unknowns of ``coupled``, and a ball's
+        components).
+
+        Otherwise (``solve_coupled`` on S) the matrix is A2_SS (+ (D^T E D)_SS with bodies: the
         stencil on a vector 0 off S, ``CoupledTerm.restricted``) and the step 1 / ``lipschitz``,
         as over all unknowns, whose iterates are these on S and exactly 0 off
         it: the projection clamps an unknown of bound 0 to 0 (x_0, every x_k, hence y_k), so
         (A y)_S = A_SS y_S, and the residual, restart test and momentum get nothing from the
-        zeros. The iterates agree to rounding (the dot products' sums run over fewer terms)."""
+        zeros. Without bodies the iterates are the same bit for bit (a sum skips only terms
+        that are exactly 0, in the same order: tested); with bodies they agree to rounding (the
+        coupling term's restricted sums); by the CSR product to rounding too."""
         support = np.flatnonzero(m > 0)
         x = np.zeros(m.size)
         if support.size == 0:
@@ -469,14 +501,15 @@ class FrictionProblem:
         n_triples = self._n_sets(m[:self._n_cells_sets()])
         m_s = np.ascontiguousarray(m[support])
         x0_s = np.ascontiguousarray(np.asarray(x0, dtype=np.float64)[support])
-        if coupled is None:
+        if coupled is None and csr:
             op = SupportOperator(self.matrix, support)
             b_s = op.adjoint(np.concatenate([np.asarray(f, dtype=np.float64).ravel()
                                              for f in q_p]))
             res = op.solve(b_s, m_s, n_triples, x0_s, tol=tol, rtol=rtol, max_iter=max_iter,
                            lipschitz=self.lipschitz, ball_k=self.ball_k)
         else:
-            res = self.solve_coupled(self.div_adjoint(q_p)[support], m_s, x0_s, tol=tol,
+            b_s = np.ascontiguousarray(self.div_adjoint(q_p)[support])
+            res = self.solve_coupled(b_s, m_s, x0_s, tol=tol,
                                      rtol=rtol, max_iter=max_iter, coupled=coupled,
                                      support=support, n_triples=n_triples, lipschitz=lipschitz)
         x[support] = res.x
