@@ -297,6 +297,22 @@ def effective_record(scene: Scene) -> dict:
 
 _MISSING = object()
 
+ADDED_LATER = {("solver", "friction_flux_stop"): 0.0}
+"""Keys of the effective record added after run folders were written, with the value that does
+what those runs did: a run recorded without one resumes when the scene has that value."""
+
+
+def with_added_keys(record):
+    """The effective record of a run (a checkpoint's) with the ``ADDED_LATER`` keys it lacks
+    set to their old behaviour's values (a copy; None stays None)."""
+    if not isinstance(record, dict):
+        return record
+    out = json.loads(json.dumps(record))
+    for (table, key), value in ADDED_LATER.items():
+        if isinstance(out.get(table), dict):
+            out[table].setdefault(key, value)
+    return out
+
 
 def scene_difference(a, b, path: str = "") -> str | None:
     """The first key where two scene records differ, as 'key: A in the run, B now', or None."""
@@ -657,7 +673,7 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
             ck = load_checkpoint(out)
         except CheckpointError as exc:
             raise ResumeError(str(exc)) from None
-        diff = scene_difference(ck.meta.get("effective"), effective)
+        diff = scene_difference(with_added_keys(ck.meta.get("effective")), effective)
         if diff:
             started = ck.meta.get("overrides") or []
             how = (" (it was started with " + " ".join(f"--set {o}" for o in started) + ")"

@@ -289,3 +289,16 @@ def test_a_run_folder_written_before_the_solver_subpackage_resumes_bitwise(tmp_p
             assert "body_x" in a.files and ("id" in b.files) != written_then
             for key in b.files:
                 assert np.array_equal(a[key], b[key]), (name, key)
+
+
+def test_a_run_recorded_before_a_setting_existed_resumes_only_with_its_old_value():
+    """A key added to the settings later (``simulation.ADDED_LATER``) that the run's record
+    lacks counts as the value that does what the run did; any other value is a difference."""
+    from sandflow.simulation import ADDED_LATER, scene_difference, with_added_keys
+    (table, key), old = next(iter(ADDED_LATER.items()))
+    recorded = {table: {"cfl": 0.5}}
+    assert scene_difference(with_added_keys(recorded), {table: {"cfl": 0.5, key: old}}) is None
+    diff = scene_difference(with_added_keys(recorded), {table: {"cfl": 0.5, key: 0.05}})
+    assert diff == f"{table}.{key}: {old} in the run, 0.05 now"
+    assert recorded == {table: {"cfl": 0.5}}           # the record itself is left as it was
+    assert with_added_keys(None) is None

@@ -119,6 +119,34 @@ def test_stencil_support_path_takes_the_iterates_of_the_solve_over_all_unknowns(
         assert np.array_equal(a, b)
 
 
+@pytest.mark.parametrize("support", ["csr", "stencil", False])
+def test_flux_stop_ends_the_solve_once_the_flux_stops_moving(support):
+    """flux_tol > 0: the solve also ends at a residual check where the face flux moved by at
+    most flux_tol (2-norm) since the previous check; the flux it returns is then within reach
+    of the converged one, and a tolerance no check meets changes nothing."""
+    from sandflow.solver.friction_cone import ConeFrictionProblem
+    fp, p, p_wall, q_p = _friction_case((6, 5, 7), 6)
+    fp = ConeFrictionProblem(fp.mask)
+    x0 = np.zeros(fp.packing.size)
+    kw = dict(tol=1e-12, max_iter=20000, support=support)
+    ref, q_ref = fp.solve(q_p, 0.5, p, p_wall, x0, **kw)
+    assert not ref.flux_stop and ref.converged
+    never, _ = fp.solve(q_p, 0.5, p, p_wall, x0, flux_tol=1e-300, **kw)
+    assert never.iterations == ref.iterations and np.array_equal(never.x, ref.x)
+    flux = lambda q: np.concatenate([a.ravel() for a in q])       # noqa: E731
+    for flux_tol in (1e-3, 1e-5):
+        res, q = fp.solve(q_p, 0.5, p, p_wall, x0, flux_tol=flux_tol, **kw)
+        assert res.flux_stop and res.converged
+        assert res.iterations < ref.iterations and res.iterations % 5 == 0
+        # one more check window moves the flux by at most flux_tol: redo the solve with the
+        # cap at the previous check and compare the fluxes
+        before, q_before = fp.solve(q_p, 0.5, p, p_wall, x0, tol=1e-12,
+                                    max_iter=res.iterations - 5, support=support)
+        assert np.linalg.norm(flux(q) - flux(q_before)) <= flux_tol * (1 + 1e-9)
+        # measured 0.47-0.84 flux_tol on this small QP (it converges fast)
+        assert np.linalg.norm(flux(q) - flux(q_ref)) < 10 * flux_tol
+
+
 def test_support_path_choice():
     """CSR for few loaded unknowns, the stencil on the support in between, all unknowns when
     nearly all are loaded; with bodies the stencil on the support or all unknowns."""

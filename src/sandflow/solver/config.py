@@ -140,6 +140,12 @@ class SolverSettings:
     change after its last pass (about 5e-3); the validation cases friction_angle, repose and
     lube2005_collapse gave the same results within their seed scatter at 1e-4 and 1e-5
     (docs/method.md, QP solvers)."""
+    friction_flux_stop: float = 0.0
+    """The last staggered pass's friction QP stops also once its face flux moves, from one
+    residual check to the next (5 iterations), by at most this fraction of what the staggered
+    pass before it changed the flux (both 2-norms over the region's faces, scaled flux); the
+    staggered loop's own change is the accuracy the step has anyway, and at rest it is small,
+    so resting sand keeps the friction_tol stop. 0 turns it off: the KKT residual alone [-]."""
     max_qp_iterations: int = 3000
     """Cap on the iterations of each QP solve [iterations]."""
     staggered_iterations: int = 3

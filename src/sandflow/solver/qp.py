@@ -44,7 +44,8 @@ class QPResult:
     iterations: int    # outer iterations performed
     matvecs: int       # number of apply_A calls (norm estimation included)
     residual: float    # ||x - P_C(x - (A x + b))||_inf, from an exactly computed gradient
-    converged: bool    # residual <= tol
+    converged: bool    # residual <= tol (or, for friction, its flux stop: flux_stop)
+    flux_stop: bool = False     # the friction QP stopped on its flux's change (``flux_tol``)
 
 
 def natural_residual(x: np.ndarray, grad: np.ndarray, project: Callable[[np.ndarray], np.ndarray]) -> float:

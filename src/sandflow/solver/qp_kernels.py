@@ -365,7 +365,8 @@ def _residual(x, Ax, b, box, lo, m, n_triples, ball_k, work):
 
 @nb.njit(cache=True)
 def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, n_box, coupled, cp,
-                  var, full, b, m, n_triples, ball_k, x0, inv_L, tol, rtol, max_iter, check_every):
+                  var, full, b, m, n_triples, ball_k, x0, inv_L, tol, rtol, max_iter, check_every,
+                  flux_tol):
     """``qp.apgd`` on min 1/2 x^T A x + b^T x over the traceless-box set of bound m with n_triples
     triples (n_triples = 0: the box |x_i| <= m_i), or with ball_k > 0 over the ball set of
     n_triples balls of ball_k components (``project_balls_into``), A given as in
@@ -379,8 +380,11 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, n_bo
         t' = (1 + sqrt(1 + 4 t^2)) / 2, y_{k+1} = x_{k+1} + (t - 1) / t' (x_{k+1} - x_k)
     (``fista_momentum``; A y by the same combination, one product per iteration); the natural
     residual r(x) = ||x - P(x - (A x + b))||_inf is tested every check_every iterations, stop
-    when r <= max(tol, rtol r(x_0)) or after max_iter iterations.
-    Returns (x, iterations, matvecs, residual, the tolerance used)."""
+    when r <= max(tol, rtol r(x_0)) or after max_iter iterations. With flux_tol > 0 also when,
+    at a check, the flux moved by at most flux_tol since the previous check (x_0 for the
+    first): ||G (x_k - x_j)||_2 = sqrt((x_k - x_j) . (A x_k - A x_j)) <= flux_tol, the energy
+    norm of A = G^T G (+ the coupling term), i.e. the 2-norm of the face flux's change.
+    Returns (x, iterations, matvecs, residual, the tolerance used, stopped on the flux)."""
     n = b.size
     x = np.empty(n)
     work = cone_work(shape, n_box) if cone else cone_work((0, 0, 0), 0)
@@ -405,6 +409,10 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, n_bo
     it = 0
     checked = True
     every = max(check_every, 1)
+    track = flux_tol > 0.0
+    x_check = x.copy() if track else np.empty(0)
+    Ax_check = Ax.copy() if track else np.empty(0)
+    flux_stop = False
     while res > tol and it < max_iter:
         it += 1
         if box:
@@ -421,9 +429,18 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, n_bo
         checked = it % every == 0
         if checked:
             res = _residual(x, Ax, b, box, lo, m, n_triples, ball_k, scratch)
+            if track and res > tol:
+                moved = 0.0
+                for i in range(n):
+                    moved += (x[i] - x_check[i]) * (Ax[i] - Ax_check[i])
+                if moved <= flux_tol * flux_tol:
+                    flux_stop = True
+                    break
+                x_check[:] = x
+                Ax_check[:] = Ax
     if not checked:
         res = _residual(x, Ax, b, box, lo, m, n_triples, ball_k, scratch)
-    return x, it, it + 1, res, tol
+    return x, it, it + 1, res, tol, flux_stop
 
 
 NO_COUPLING = (np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2)), np.zeros(0),
@@ -442,28 +459,31 @@ _NOT_CONE = (False, np.zeros(0, dtype=np.int8), 0)
 
 
 def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, *, tol, rtol, max_iter,
-             check_every=5, ball_k=0):
+             check_every=5, ball_k=0, flux_tol=0.0):
     """``apgd_friction`` for A = G^T G (G in CSR form: indptr, indices, data)
     without coupling: ``qp.apgd``'s iterates over the traceless-box set of bound m (ball_k > 0:
     the ball set of n_triples balls). Returns (x, iterations, matvecs, residual, the tolerance
-    used)."""
+    used, stopped on the flux: ``flux_tol``)."""
     return apgd_friction(indptr, indices, data, *_NO_GRID, *_NOT_CONE, False, NO_COUPLING,
                          *_ALL, b, m, n_triples, int(ball_k), x0, inv_L, tol, rtol, max_iter,
-                         check_every)
+                         check_every, float(flux_tol))
 
 
 def apgd_stencil(shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, *, tol, rtol,
-                 max_iter, check_every=5, var=None, n_full=0, ball_k=0, interior=None, n_box=0):
+                 max_iter, check_every=5, var=None, n_full=0, ball_k=0, interior=None, n_box=0,
+                 flux_tol=0.0):
     """``apgd_friction`` for A = A2 by the stencil (plus the coupling term ``cp`` when
     ``coupled``), over all unknowns, or when ``var`` is given over those of its (sorted)
     indices into the n_full unknowns only (b, m, x0 and ``cp`` indexed like var, the others
     fixed at 0). With ``interior`` (the edges' flags) the cone yield set's stencil (n_box: the
-    size of the box layout it composes) and, with ball_k > 0, its ball set. Returns (x, iterations, matvecs, residual, the tolerance used)."""
+    size of the box layout it composes) and, with ball_k > 0, its ball set. Returns (x,
+    iterations, matvecs, residual, the tolerance used, stopped on the flux: ``flux_tol``)."""
     sub = _ALL if var is None else (np.ascontiguousarray(var, dtype=np.int64), np.zeros(n_full))
     cone = _NOT_CONE if interior is None else (
         True, np.ascontiguousarray(interior, dtype=np.int8), int(n_box))
     return apgd_friction(*_NO_CSR, shape, c0, c1, c2, *cone, coupled, cp, *sub, b, m, n_triples,
-                         int(ball_k), x0, inv_L, tol, rtol, max_iter, check_every)
+                         int(ball_k), x0, inv_L, tol, rtol, max_iter, check_every,
+                         float(flux_tol))
 
 
 # ---- MPRGP on the pressure operator, the whole loop compiled ---------------------------------

@@ -285,6 +285,7 @@ class StepStats:
     pressure_residual: float = 0.0
     friction_iterations: int = 0
     friction_residual: float = 0.0
+    friction_flux_stop: bool = False    # the last friction QP stopped on its flux (friction_flux_stop)
     density_iterations: int = 0
     density_residual: float = 0.0
     max_phi: float = 0.0
@@ -414,6 +415,7 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
     wall_mu = model.material.wall_friction
     q_prev = None
     q = q0
+    change_2 = None         # the last staggered pass's flux change, 2-norm (friction_flux_stop)
     # inexact staggered passes: before the last pass the QPs need only be as accurate as the
     # staggered iteration itself, so each stops once it has cut its KKT residual by the factor
     # staggered_inner_reduction (or reached its tolerance); the last pass (cap reached, or the
@@ -428,12 +430,15 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
         if alpha > 0:
             # W (W q0 - W D1 p) + (B_s V - K_sp D1 p), with q0 already W q0
             q_p = coupling.friction_flux(q0, grad_p)
+            flux_tol = (s.friction_flux_stop * change_2 if final and change_2 is not None
+                        else 0.0)
             fres, _ = friction.solve(q_p, alpha, p_cell, p_wall, u, tol=s.friction_tol,
                                      rtol=rtol, max_iter=s.max_qp_iterations, coupled=f_term,
-                                     phi=fields.phi, wall_mu=wall_mu)
+                                     phi=fields.phi, wall_mu=wall_mu, flux_tol=flux_tol)
             u = fres.x
             stats.friction_iterations += fres.iterations
             stats.friction_residual = fres.residual
+            stats.friction_flux_stop = fres.flux_stop
         t1 = time.perf_counter()
         q_s = coupling.known_flux(q0)
         if alpha > 0:       # W D2 s + K_ps D2 s
@@ -453,6 +458,7 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
             break
         if q_prev is not None:
             stats.staggered_change = max(float(np.abs(a - b).max()) for a, b in zip(q, q_prev))
+            change_2 = float(np.sqrt(sum(float(np.sum((a - b) ** 2)) for a, b in zip(q, q_prev))))
             if stats.staggered_change < s.staggered_tol:
                 final = True        # converged: one more pass at the full tolerances
         q_prev = q
