@@ -495,41 +495,55 @@ _STEPS = (((1, 0, 0), (0, 1, 0)), ((1, 0, 0), (0, 0, 1)), ((0, 1, 0), (0, 0, 1))
 """Per edge pair (0, 1), (0, 2), (1, 2): the unit index steps along its two axes."""
 
 
-@nb.njit(cache=True)
-def _shear_to_edges(m, t, inner, e, s1, s2):
-    """e = the mean of the 4 cells' m around each interior edge / sqrt 2, t / sqrt 2 elsewhere
-    (3D). s1, s2: the unit index steps along the pair's two axes; the edge (i, j, k) is
-    surrounded by the cells (i, j, k) - a s1 - b s2, a, b in {0, 1}."""
-    ex, ey, ez = e.shape
-    for i in range(ex):
-        for j in range(ey):
-            for k in range(ez):
-                if inner[i, j, k]:
-                    a = m[i, j, k] + m[i - s1[0], j - s1[1], k - s1[2]]
-                    b = m[i - s2[0], j - s2[1], k - s2[2]] \
-                        + m[i - s1[0] - s2[0], j - s1[1] - s2[1], k - s1[2] - s2[2]]
-                    e[i, j, k] = _Q * (a + b)
-                else:
-                    e[i, j, k] = _R2 * t[i, j, k]
+def _edge_pair_maps(s1, s2):
+    """The pair's two maps between its cells' shear and its edges (3D), compiled with the unit
+    index steps s1, s2 along its two axes as constants (Numba freezes a closure's variables;
+    they are part of its cache key): 5x faster than passing the steps as arguments, which
+    left every index computed at run time (109 against 22 us on a 24 x 24 x 44 region). The
+    edge (i, j, k) is surrounded by the cells (i, j, k) - a s1 - b s2, a, b in {0, 1}."""
+    a0, a1, a2 = s1
+    b0, b1, b2 = s2
+
+    @nb.njit(cache=True)
+    def shear_to_edges(m, t, inner, e):
+        """e = the mean of the 4 cells' m around each interior edge / sqrt 2, t / sqrt 2
+        elsewhere."""
+        ex, ey, ez = e.shape
+        for i in range(ex):
+            for j in range(ey):
+                for k in range(ez):
+                    if inner[i, j, k]:
+                        a = m[i, j, k] + m[i - a0, j - a1, k - a2]
+                        b = m[i - b0, j - b1, k - b2] + m[i - a0 - b0, j - a1 - b1, k - a2 - b2]
+                        e[i, j, k] = _Q * (a + b)
+                    else:
+                        e[i, j, k] = _R2 * t[i, j, k]
+
+    @nb.njit(cache=True)
+    def edges_to_shear(g, inner, o, ot):
+        """The adjoint of ``shear_to_edges``: o += the cells' share, ot = the wall edges'
+        part."""
+        ex, ey, ez = g.shape
+        for i in range(ex):
+            for j in range(ey):
+                for k in range(ez):
+                    v = g[i, j, k]
+                    if inner[i, j, k]:
+                        q = _Q * v
+                        ot[i, j, k] = 0.0
+                        o[i, j, k] += q
+                        o[i - a0, j - a1, k - a2] += q
+                        o[i - b0, j - b1, k - b2] += q
+                        o[i - a0 - b0, j - a1 - b1, k - a2 - b2] += q
+                    else:
+                        ot[i, j, k] = _R2 * v
+
+    return shear_to_edges, edges_to_shear
 
 
-@nb.njit(cache=True)
-def _edges_to_shear(g, inner, o, ot, s1, s2):
-    """The adjoint of ``_shear_to_edges``: o += the cells' share, ot = the wall edges' part."""
-    ex, ey, ez = g.shape
-    for i in range(ex):
-        for j in range(ey):
-            for k in range(ez):
-                v = g[i, j, k]
-                if inner[i, j, k]:
-                    q = _Q * v
-                    ot[i, j, k] = 0.0
-                    o[i, j, k] += q
-                    o[i - s1[0], j - s1[1], k - s1[2]] += q
-                    o[i - s2[0], j - s2[1], k - s2[2]] += q
-                    o[i - s1[0] - s2[0], j - s1[1] - s2[1], k - s1[2] - s2[2]] += q
-                else:
-                    ot[i, j, k] = _R2 * v
+_shear_to_edges_01, _edges_to_shear_01 = _edge_pair_maps(*_STEPS[0])
+_shear_to_edges_02, _edges_to_shear_02 = _edge_pair_maps(*_STEPS[1])
+_shear_to_edges_12, _edges_to_shear_12 = _edge_pair_maps(*_STEPS[2])
 
 
 @nb.njit(cache=True)
@@ -558,17 +572,20 @@ def cone_to_box_into(v, w, nx, ny, nz, interior):
         w[c] = a + b
         w[n + c] = b - a
         w[2 * n + c] = -2.0 * b
-    shapes = ((nx + 1, ny + 1, nz), (nx + 1, ny, nz + 1), (nx, ny + 1, nz + 1))
-    off = 0
-    for pair in range(3):
-        sh = shapes[pair]
-        size = sh[0] * sh[1] * sh[2]
-        _shear_to_edges(v[(2 + pair) * n:(3 + pair) * n].reshape((nx, ny, nz)),
-                        v[5 * n + off:5 * n + off + size].reshape(sh),
-                        interior[off:off + size].reshape(sh),
-                        w[3 * n + off:3 * n + off + size].reshape(sh),
-                        _STEPS[pair][0], _STEPS[pair][1])
-        off += size
+    s01, s02, s12 = (nx + 1, ny + 1, nz), (nx + 1, ny, nz + 1), (nx, ny + 1, nz + 1)
+    m01, m02, m12 = s01[0] * s01[1] * s01[2], s02[0] * s02[1] * s02[2], s12[0] * s12[1] * s12[2]
+    e02, e12 = m01, m01 + m02           # the pairs' offsets among the edges
+    cells = (nx, ny, nz)
+    _shear_to_edges_01(v[2 * n:3 * n].reshape(cells), v[5 * n:5 * n + m01].reshape(s01),
+                       interior[:m01].reshape(s01), w[3 * n:3 * n + m01].reshape(s01))
+    _shear_to_edges_02(v[3 * n:4 * n].reshape(cells),
+                       v[5 * n + e02:5 * n + e02 + m02].reshape(s02),
+                       interior[e02:e02 + m02].reshape(s02),
+                       w[3 * n + e02:3 * n + e02 + m02].reshape(s02))
+    _shear_to_edges_12(v[4 * n:5 * n].reshape(cells),
+                       v[5 * n + e12:5 * n + e12 + m12].reshape(s12),
+                       interior[e12:e12 + m12].reshape(s12),
+                       w[3 * n + e12:3 * n + e12 + m12].reshape(s12))
 
 
 @nb.njit(cache=True)
@@ -595,17 +612,18 @@ def box_to_cone_into(g, out, nx, ny, nz, interior):
         out[n + c] = _R6 * ((g[c] + g[n + c]) - 2.0 * g[2 * n + c])
     for c in range(2 * n, 5 * n):
         out[c] = 0.0
-    shapes = ((nx + 1, ny + 1, nz), (nx + 1, ny, nz + 1), (nx, ny + 1, nz + 1))
-    off = 0
-    for pair in range(3):
-        sh = shapes[pair]
-        size = sh[0] * sh[1] * sh[2]
-        _edges_to_shear(g[3 * n + off:3 * n + off + size].reshape(sh),
-                        interior[off:off + size].reshape(sh),
-                        out[(2 + pair) * n:(3 + pair) * n].reshape((nx, ny, nz)),
-                        out[5 * n + off:5 * n + off + size].reshape(sh),
-                        _STEPS[pair][0], _STEPS[pair][1])
-        off += size
+    s01, s02, s12 = (nx + 1, ny + 1, nz), (nx + 1, ny, nz + 1), (nx, ny + 1, nz + 1)
+    m01, m02, m12 = s01[0] * s01[1] * s01[2], s02[0] * s02[1] * s02[2], s12[0] * s12[1] * s12[2]
+    e02, e12 = m01, m01 + m02           # the pairs' offsets among the edges
+    cells = (nx, ny, nz)
+    _edges_to_shear_01(g[3 * n:3 * n + m01].reshape(s01), interior[:m01].reshape(s01),
+                       out[2 * n:3 * n].reshape(cells), out[5 * n:5 * n + m01].reshape(s01))
+    _edges_to_shear_02(g[3 * n + e02:3 * n + e02 + m02].reshape(s02),
+                       interior[e02:e02 + m02].reshape(s02), out[3 * n:4 * n].reshape(cells),
+                       out[5 * n + e02:5 * n + e02 + m02].reshape(s02))
+    _edges_to_shear_12(g[3 * n + e12:3 * n + e12 + m12].reshape(s12),
+                       interior[e12:e12 + m12].reshape(s12), out[4 * n:5 * n].reshape(cells),
+                       out[5 * n + e12:5 * n + e12 + m12].reshape(s12))
 
 
 # --------------------------------------------------------------------------------------------
