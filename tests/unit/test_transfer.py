@@ -40,17 +40,25 @@ def test_gather_linear_field_exact_in_interior():
         assert np.allclose(gather(grid, x, field, a), x @ coef + 0.7)
 
 
-def test_gather_face_vectors_is_gather_face_vector_per_field():
+def test_gather_face_vectors_is_gather_per_component():
+    """The one-pass face-vector gather (``gather_faces_kernel``) gives, bit for bit, what
+    ``gather`` gives for each component on its own layout, also for grains on and beyond the
+    domain's faces (the stencils fold there)."""
     from sandflow.solver.transfer import gather_face_vector, gather_face_vectors
     rng = np.random.default_rng(3)
     for shape in [(6, 5), (4, 5, 3)]:
         grid = Grid(shape, 0.1)
         pos = rng.random((200, len(shape))) * np.array(grid.size)
+        pos[:5] = 0.0
+        pos[5:10] = np.array(grid.size)
+        pos[10:15] = np.array(grid.size) * 1.02
         fields = [[rng.standard_normal(grid.face_shape(a)) for a in range(grid.dim)]
-                  for _ in range(2)]
+                  for _ in range(3)]
         got = gather_face_vectors(grid, pos, *fields)
         for g, f in zip(got, fields):
-            assert np.array_equal(g, gather_face_vector(grid, pos, f))
+            ref = np.stack([gather(grid, pos, f[a], a) for a in range(grid.dim)], axis=1)
+            assert np.array_equal(g, ref)
+            assert np.array_equal(gather_face_vector(grid, pos, f), ref)
 
 
 def test_splat_is_the_separate_scatters():

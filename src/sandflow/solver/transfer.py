@@ -128,6 +128,17 @@ def _layout_corners(stencils, layout, shapes, idx, w):
     return _corners_3d(x0, x1, fx, y0, y1, fy, z0, z1, fz, shape, idx, w)
 
 
+@nb.njit(cache=True, inline="always")
+def _particle_stencils(x, inv_h, shapes, stencils):
+    """Per axis a the cell-centred (stencils[0, a]) and node (stencils[1, a]) samples (lo, hi,
+    f) of the position x, for ``_layout_corners`` (shapes: cells, then the faces per axis)."""
+    for a in range(x.shape[0]):
+        lo, hi, f = _axis_stencil(x[a], inv_h, shapes[0, a], False)
+        stencils[0, a, 0], stencils[0, a, 1], stencils[0, a, 2] = lo, hi, f
+        lo, hi, f = _axis_stencil(x[a], inv_h, shapes[1 + a, a], True)
+        stencils[1, a, 0], stencils[1, a, 1], stencils[1, a, 2] = lo, hi, f
+
+
 @nb.njit(cache=True)
 def splat_kernel(pos, mass, vel, inv_h, shapes, cell_out, face_out):
     """All of a particle-to-grid transfer in one pass over the particles: cell mass
@@ -139,11 +150,7 @@ def splat_kernel(pos, mass, vel, inv_h, shapes, cell_out, face_out):
     idx = np.empty(8, np.int64)
     w = np.empty(8)
     for p in range(pos.shape[0]):
-        for a in range(d):
-            lo, hi, f = _axis_stencil(pos[p, a], inv_h, shapes[0, a], False)
-            stencils[0, a, 0], stencils[0, a, 1], stencils[0, a, 2] = lo, hi, f
-            lo, hi, f = _axis_stencil(pos[p, a], inv_h, shapes[1 + a, a], True)
-            stencils[1, a, 0], stencils[1, a, 1], stencils[1, a, 2] = lo, hi, f
+        _particle_stencils(pos[p], inv_h, shapes, stencils)
         m = mass[p]
         for c in range(_layout_corners(stencils, 0, shapes, idx, w)):
             cell_out[idx[c]] += w[c] * m
@@ -182,6 +189,28 @@ def gather_kernel(pos, fields, inv_h, shape, node):
     return out
 
 
+@nb.njit(cache=True)
+def gather_faces_kernel(pos, fields, inv_h, shapes, out):
+    """out[a, p, k] = sum_face w_p(face) fields[a, k, face] for the faces normal to each axis a
+    (C order, padded to the largest face count), in one pass over the particles: each
+    particle's cell-centred and node stencils are computed once per axis (as ``splat_kernel``
+    does) and serve all d layouts. The same weights and order of additions as
+    ``gather_kernel`` per layout, so the same values bit for bit."""
+    d = pos.shape[1]
+    nk = fields.shape[1]
+    stencils = np.empty((2, d, 3))
+    idx = np.empty(8, np.int64)
+    w = np.empty(8)
+    for p in range(pos.shape[0]):
+        _particle_stencils(pos[p], inv_h, shapes, stencils)
+        for a in range(d):
+            for k in range(nk):
+                out[a, p, k] = 0.0
+            for c in range(_layout_corners(stencils, 1 + a, shapes, idx, w)):
+                for k in range(nk):
+                    out[a, p, k] += w[c] * fields[a, k, idx[c]]
+
+
 def _layout(grid: Grid, face_axis: int | None):
     shape = np.array(grid.shape if face_axis is None else grid.face_shape(face_axis), np.int64)
     node = np.zeros(grid.dim, np.bool_)
@@ -211,18 +240,24 @@ def gather(grid: Grid, pos: np.ndarray, fields, face_axis: int | None = None) ->
 
 def gather_face_vector(grid: Grid, pos: np.ndarray, face_fields: list[np.ndarray]) -> np.ndarray:
     """Interpolate a face-staggered vector field (one array per axis) to particles: (N, d)."""
-    return np.stack([gather(grid, pos, face_fields[a], a) for a in range(grid.dim)], axis=1)
+    return gather_face_vectors(grid, pos, face_fields)[0]
 
 
 def gather_face_vectors(grid: Grid, pos: np.ndarray, *face_vectors: list[np.ndarray]):
-    """``gather_face_vector`` of several face-staggered vector fields at once (each particle's
-    weights computed once per axis): a tuple of (N, d) arrays."""
-    out = [np.empty((len(pos), grid.dim)) for _ in face_vectors]
-    for a in range(grid.dim):
-        values = gather(grid, pos, [fv[a] for fv in face_vectors], a)
-        for k, o in enumerate(out):
-            o[:, a] = values[:, k]
-    return tuple(out)
+    """``gather_face_vector`` of several face-staggered vector fields at once, in one pass over
+    the particles (``gather_faces_kernel``: each particle's weights computed once per axis): a
+    tuple of (N, d) arrays, equal bit for bit to ``gather`` of each component."""
+    d = grid.dim
+    shapes = np.array([grid.shape] + [grid.face_shape(a) for a in range(d)], np.int64)
+    n_faces = [int(np.prod(grid.face_shape(a))) for a in range(d)]
+    fields = np.zeros((d, len(face_vectors), max(n_faces)))
+    for k, fv in enumerate(face_vectors):
+        for a in range(d):
+            fields[a, k, :n_faces[a]] = np.asarray(fv[a], dtype=np.float64).ravel()
+    out = np.empty((d, len(pos), len(face_vectors)))
+    gather_faces_kernel(np.ascontiguousarray(pos, dtype=np.float64), fields,
+                        1.0 / grid.cell_size, shapes, out)
+    return tuple(np.ascontiguousarray(out[:, :, k].T) for k in range(len(face_vectors)))
 
 
 def splat(grid: Grid, pos: np.ndarray, mass: np.ndarray, vel: np.ndarray):
