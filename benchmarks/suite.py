@@ -11,6 +11,8 @@ Cases (2 particles per cell per axis: 4 per cell in 2D, 8 in 3D; alpha = 0.5):
   collapse_3d_64       3D column 0.2 x 0.2 x 0.4 m in a corner of a 0.64 m cube, h = 10 mm,
                        64^3 cells (128k particles)
   collapse_3d_128      the same sand volume at h = 5 mm, 128^3 cells (1.02M particles)
+  collapse_3d_64x32    issue 14's case: a 0.4 m column in a corner of 1.28 x 1.28 x 0.64 m,
+                       h = 20 mm, 64 x 64 x 32 cells (64k particles)
   bodies_3d            two spheres (r = 40 mm, 500 and 3000 kg/m^3) dropped at 1 m/s onto a
                        75 mm sand bed, 0.4 x 0.2 x 0.25 m box, h = 12.5 mm (25k particles)
 
@@ -52,6 +54,7 @@ CASES = {
     "collapse_2d_512x256": _collapse([2.56, 1.28], 0.005, [0.5, 1.0]),
     "collapse_3d_64": _collapse([0.64, 0.64, 0.64], 0.01, [0.2, 0.2, 0.4]),
     "collapse_3d_128": _collapse([0.64, 0.64, 0.64], 0.005, [0.2, 0.2, 0.4]),
+    "collapse_3d_64x32": _collapse([1.28, 1.28, 0.64], 0.02, [0.4, 0.4, 0.4]),
     "bodies_3d": {
         "domain": {"size": [0.4, 0.2, 0.25], "cell_size": 0.0125},
         "material": {"alpha": 0.5},
