@@ -458,7 +458,9 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
             break
         if q_prev is not None:
             stats.staggered_change = max(float(np.abs(a - b).max()) for a, b in zip(q, q_prev))
-            change_2 = float(np.sqrt(sum(float(np.sum((a - b) ** 2)) for a, b in zip(q, q_prev))))
+            if s.friction_flux_stop > 0:
+                change_2 = float(np.sqrt(sum(float(np.sum((a - b) ** 2))
+                                             for a, b in zip(q, q_prev))))
             if stats.staggered_change < s.staggered_tol:
                 final = True        # converged: one more pass at the full tolerances
         q_prev = q
