@@ -26,22 +26,20 @@ import time
 import numpy as np
 
 import _common as C
+from suite import CASES, _collapse
 
 
-
-def _scene(size, h, sand_max, yield_set, end=2.0):
-    return {"domain": {"size": size, "cell_size": h},
-            "material": {"alpha": 0.5, "yield": yield_set},
-            "time": {"end": end},
-            "sand": [{"shape": "box", "min": [0.0] * len(size), "max": sand_max}]}
+def _scene(case: dict, yield_set: str) -> dict:
+    """A suite-style scene (``suite._collapse``, 2 particles per cell per axis, alpha 0.5) with
+    the yield set and an end time (the capture times decide how far it runs)."""
+    return {**case, "material": {**case["material"], "yield": yield_set}, "time": {"end": 2.0}}
 
 
 SCENES = {
-    "collapse_3d_64": (lambda y: _scene([0.64] * 3, 0.01, [0.2, 0.2, 0.4], y), (0.03, 0.15, 0.3)),
-    "bed_3d": (lambda y: _scene([0.4, 0.4, 0.2], 0.01, [0.4, 0.4, 0.12], y), (0.03,)),
-    "collapse_2d_256x128": (lambda y: _scene([2.56, 1.28], 0.01, [0.5, 1.0], y),
-                            (0.03, 0.3, 0.8)),
-    "bed_2d": (lambda y: _scene([1.0, 0.4], 0.005, [1.0, 0.2], y), (0.03,)),
+    "collapse_3d_64": (CASES["collapse_3d_64"], (0.03, 0.15, 0.3)),
+    "bed_3d": (_collapse([0.4, 0.4, 0.2], 0.01, [0.4, 0.4, 0.12]), (0.03,)),
+    "collapse_2d_256x128": (CASES["collapse_2d_256x128"], (0.03, 0.3, 0.8)),
+    "bed_2d": (_collapse([1.0, 0.4], 0.005, [1.0, 0.2]), (0.03,)),
 }
 QUICK = {"collapse_3d_64": (0.03,), "bed_3d": (0.03,), "collapse_2d_256x128": (0.03, 0.3),
          "bed_2d": (0.03,)}
@@ -110,9 +108,9 @@ def main(argv=None) -> int:
     print(C.machine_line(C.machine()))
     for yield_set in args.yields:
         for name in args.scenes:
-            make, times = SCENES[name]
+            case, times = SCENES[name]
             times = QUICK.get(name, times) if args.quick else times
-            for t, call in capture(make(yield_set), times):
+            for t, call in capture(_scene(case, yield_set), times):
                 r = time_paths(call, args.repeats)
                 r.update(scene=name, yield_set=yield_set, t=round(t, 4))
                 rows.append(r)
