@@ -13,9 +13,11 @@ A QP's unknowns of bound 0 are 0 at every feasible point, so the QP can run
 Each scene is stepped to a few times (the sand spreads, so the loaded fraction of the region's
 box falls); at each, the step's last friction QP (the final staggered pass) is captured and
 solved by each path, alternating, ``--repeats`` times; the fastest repetition of each is kept
-(ms per iteration; the iteration counts must agree). Scenes: the suite's 3D column collapse
-(``collapse_3d_64``), a 3D bed (sand 0.12 m deep filling a 0.4 x 0.4 m floor: nearly all loaded),
-the suite's 2D collapse (256 x 128) and a 2D bed.
+(ms per iteration; the iteration counts must agree). Scenes: the suite's 3D column collapses
+(``collapse_3d_64``, and issue 14's ``collapse_3d_64x32``), a 3D bed (sand 0.12 m deep filling a
+0.4 x 0.4 m floor: nearly all loaded), the suite's 2D collapse (256 x 128), a 2D bed, and two 2D
+columns at the ends of a 2 m floor (one region box over both: few unknowns loaded). The
+figures behind ``friction.CSR_SUPPORT_MAX`` come from this script.
 """
 from __future__ import annotations
 
@@ -36,10 +38,16 @@ def _scene(case: dict, yield_set: str) -> dict:
 
 
 SCENES = {
-    "collapse_3d_64": (CASES["collapse_3d_64"], (0.03, 0.15, 0.3)),
+    "collapse_3d_64": (CASES["collapse_3d_64"], (0.03, 0.15, 0.3, 0.6)),
+    "collapse_3d_64x32": (CASES["collapse_3d_64x32"], (0.05, 0.2, 0.5)),
     "bed_3d": (_collapse([0.4, 0.4, 0.2], 0.01, [0.4, 0.4, 0.12]), (0.03,)),
-    "collapse_2d_256x128": (CASES["collapse_2d_256x128"], (0.03, 0.3, 0.8)),
+    "collapse_2d_256x128": (CASES["collapse_2d_256x128"], (0.03, 0.3, 0.8, 1.5)),
     "bed_2d": (_collapse([1.0, 0.4], 0.005, [1.0, 0.2]), (0.03,)),
+    # two columns at the ends of a 2 m floor: one region box over both, mostly air
+    "two_piles_2d": ({**_collapse([2.0, 0.6], 0.005, [0.2, 0.4]),
+                      "sand": [{"shape": "box", "min": [0.0, 0.0], "max": [0.2, 0.4]},
+                               {"shape": "box", "min": [1.8, 0.0], "max": [2.0, 0.4]}]},
+                     (0.03, 0.3)),
 }
 QUICK = {"collapse_3d_64": (0.03,), "bed_3d": (0.03,), "collapse_2d_256x128": (0.03, 0.3),
          "bed_2d": (0.03,)}

@@ -75,7 +75,7 @@ def test_stress_div_matrix_is_the_operator():
 def test_solve_on_support_equals_solve_over_all_unknowns(monkeypatch):
     """Unknowns of bound 0 are 0 at every feasible point: dropping them changes nothing."""
     import sandflow.solver.friction as friction
-    monkeypatch.setattr(friction, "SUPPORT_FRACTION_MAX", {2: 1.0, 3: 1.0})   # always on it
+    monkeypatch.setattr(friction, "CSR_SUPPORT_MAX", {2: 1.0, 3: 1.0})   # always CSR on it
     for shape in [(9, 7), (6, 5, 7)]:
         fp, p, p_wall, q_p = _friction_case(shape, 2)
         m = fp.bounds(0.5, p, p_wall)
@@ -152,10 +152,13 @@ def test_support_path_choice():
     nearly all are loaded; with bodies the stencil on the support or all unknowns."""
     from sandflow.solver import friction
     fp, *_ = _friction_case((6, 5, 7), 0)
-    lo, mid = friction.SUPPORT_FRACTION_MAX[3], friction.STENCIL_SUPPORT_MAX[3]
+    lo, mid = friction.CSR_SUPPORT_MAX[3], friction.STENCIL_SUPPORT_MAX[3]
+    coupled = friction.SUPPORT_FRACTION_MAX[3]
     assert fp.support_path(lo / 2, False) == "csr"
     assert fp.support_path(lo / 2, True) == "stencil"
     assert fp.support_path(lo / 2, True, compiled=False) == "all"
+    assert fp.support_path(coupled, True) == "stencil"
+    assert fp.support_path(min(1.0, coupled * 1.01), True) == "all"
     if mid > lo:
         assert fp.support_path((lo + mid) / 2, False) == "stencil"
     assert fp.support_path(1.0, False) == ("stencil" if mid >= 1.0 else "all")

@@ -145,7 +145,8 @@ class SolverSettings:
     residual check to the next (5 iterations), by at most this fraction of what the staggered
     pass before it changed the flux (both 2-norms over the region's faces, scaled flux); the
     staggered loop's own change is the accuracy the step has anyway, and at rest it is small,
-    so resting sand keeps the friction_tol stop. 0 turns it off: the KKT residual alone [-]."""
+    so resting sand keeps the friction_tol stop. 0 turns it off: the KKT residual alone. 0.05
+    cuts 3D friction iterations by 18-34% (side by side in docs/method.md) [-]."""
     max_qp_iterations: int = 3000
     """Cap on the iterations of each QP solve [iterations]."""
     staggered_iterations: int = 3

@@ -133,8 +133,10 @@ def stress_div_matrix(mask: SolidMask, diag_basis: np.ndarray, packing: Packing)
 
 
 SUPPORT_FRACTION_MAX = {2: 0.3, 3: 0.4}
-"""Per dimension: the friction QP runs on its support (``SupportOperator``) when at most this
-fraction of the unknowns has a positive bound; above it the region's stencil kernel is cheaper.
+"""Per dimension, with bodies: the coupled friction QP runs on its support (the stencil on a
+vector 0 off it) when at most this fraction of the unknowns has a positive bound, else over all
+unknowns. (Without bodies this was the CSR path's threshold until ``CSR_SUPPORT_MAX``;
+the figures below are the measurements it was set by.)
 Measured (friction s/step or ms per iteration, same states, support vs stencil): 2D 256 x 128
 collapse, 84% loaded: 0.144 vs 0.048 ms/it (3x slower); collapse_3d_64, 60% loaded: 0.97 vs
 0.69 ms/it; the 2 m cube of benchmarks/compare_newton.py (first 0.2 s), 32-39% loaded: 0.45
@@ -149,8 +151,22 @@ the support, ``solve_coupled``): ``bodies_3d``'s coupled QPs, 35% loaded, 0.157 
 without bodies now runs the stencil on its support, ``STENCIL_SUPPORT_MAX``.)"""
 
 
+CSR_SUPPORT_MAX = {2: 0.1, 3: 0.25}
+"""Per dimension, without bodies: up to this fraction of loaded unknowns the friction QP runs
+by the CSR normal product of the support's columns (``SupportOperator``, built per solve),
+above it by the stencil on the support (up to ``STENCIL_SUPPORT_MAX``). Measured
+(``benchmarks/bench_friction_paths.py``, captured final-pass QPs, ms per iteration with the
+CSR build, CSR vs stencil on the support, 2-core EPYC): 3D cone 40 / 38 / 33 / 28% loaded
+3.98 vs 3.09, 1.45 vs 0.80, 4.43 vs 3.33, 1.73 vs 1.26; 18% 3.96 vs 5.63 and 2.07 vs 2.46, 11%
+5.38 vs 8.42; 3D box 24% 2.24 vs 2.14, 12% 2.80 vs 4.49 (so 3D crosses near 0.23-0.25); 2D cone
+27 / 26 / 16 / 13% 0.431 vs 0.202, 0.467 vs 0.231, 0.674 vs 0.411, 0.660 vs 0.528, 2D box 26 /
+19% 0.395 vs 0.177, 0.332 vs 0.153 (2D: the stencil wins down to the lowest fraction measured,
+13%; CSR is kept below 0.1). Until session 11 CSR ran up to ``SUPPORT_FRACTION_MAX`` (0.3 /
+0.4); the two paths agree to rounding only."""
+
+
 STENCIL_SUPPORT_MAX = {2: 0.8, 3: 1.0}
-"""Per dimension, without bodies: above ``SUPPORT_FRACTION_MAX`` and up to this fraction of
+"""Per dimension, without bodies: above ``CSR_SUPPORT_MAX`` and up to this fraction of
 loaded unknowns the friction QP's vectors live on the support and its product is the region's
 stencil on a vector 0 off it (``FrictionProblem.support_path``; bitwise the solve over all
 unknowns). Measured (``benchmarks/bench_friction_paths.py``, ms per iteration, all unknowns vs
@@ -383,8 +399,9 @@ class FrictionProblem:
         ``CoupledTerm.norm_on``). rtol: relative
         tolerance of an inexact solve (see ``qp``). support: solve over the unknowns of
         positive bound only (``_solve_on_support``; same solution, cheaper where the region
-        holds air) when at most ``SUPPORT_FRACTION_MAX`` of them are (with ``coupled``: after
-        the inert ones are fixed to 0; then only if ``compiled``). compiled: with ``coupled``,
+        holds air) when at most ``STENCIL_SUPPORT_MAX`` of them are, by CSR up to
+        ``CSR_SUPPORT_MAX`` (with ``coupled``: up to ``SUPPORT_FRACTION_MAX``, after the inert
+        ones are fixed to 0; then only if ``compiled``). compiled: with ``coupled``,
         run ``qp.apgd``'s loop compiled (on the support or ``solve_coupled``; the same
         iterates), else the Python ``qp.apgd`` over all unknowns. support = True chooses by
         ``support_path``; "csr", "stencil" (the two support paths) or False (all unknowns)
@@ -473,12 +490,12 @@ class FrictionProblem:
         "csr" (``SupportOperator``, the CSR normal product of the support's columns), "stencil"
         (the region's stencil on a vector that is 0 off the support, the solver's vectors on the
         support only) or "all" (every unknown). Without bodies: "csr" up to
-        ``SUPPORT_FRACTION_MAX``, "stencil" up to ``STENCIL_SUPPORT_MAX``, else "all"; with
+        ``CSR_SUPPORT_MAX``, "stencil" up to ``STENCIL_SUPPORT_MAX``, else "all"; with
         ``coupled`` "stencil" up to ``SUPPORT_FRACTION_MAX`` (only ``compiled``), else "all"."""
         dim = self.mask.grid.dim
         if coupled:
             return "stencil" if compiled and loaded <= SUPPORT_FRACTION_MAX[dim] else "all"
-        if loaded <= SUPPORT_FRACTION_MAX[dim]:
+        if loaded <= CSR_SUPPORT_MAX[dim]:
             return "csr"
         return "stencil" if loaded <= STENCIL_SUPPORT_MAX[dim] else "all"
 
