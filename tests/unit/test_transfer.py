@@ -75,3 +75,23 @@ def test_splat_is_the_separate_scatters():
         for a in range(grid.dim):
             ref = scatter(grid, pos, np.stack([m, m * v[:, a]], 1), a)
             assert np.array_equal(face_m[a], ref[0]) and np.array_equal(face_mv[a], ref[1])
+
+
+def test_single_value_kernels_are_the_generic_ones():
+    """``scatter`` / ``gather`` of one value per particle (``scatter_one_kernel``,
+    ``gather_one_kernel``: scalar samples) give, bit for bit, what the generic kernels give for
+    that value as a one-column stack, on every layout, grains on and beyond the walls included."""
+    from sandflow.solver.transfer import _layout, gather_kernel, scatter_kernel
+    rng = np.random.default_rng(5)
+    for shape in [(7, 5), (5, 4, 6)]:
+        grid = Grid(shape, 0.1)
+        pos = rng.random((400, len(shape))) * (np.array(grid.size) + 0.2) - 0.1
+        values = rng.standard_normal(400)
+        for a in (None,) + tuple(range(grid.dim)):
+            lay, node = _layout(grid, a)
+            ref = scatter_kernel(pos, values[:, None], 1.0 / grid.cell_size, lay, node)
+            got = scatter(grid, pos, values, a)
+            assert got.shape == tuple(lay) and np.array_equal(got.ravel(), ref[0])
+            field = rng.standard_normal(tuple(lay))
+            ref = gather_kernel(pos, field.reshape(1, -1), 1.0 / grid.cell_size, lay, node)
+            assert np.array_equal(gather(grid, pos, field, a), ref[:, 0])
