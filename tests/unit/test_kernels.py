@@ -86,3 +86,27 @@ def test_kernel_accepts_non_contiguous_input():
         assert np.allclose(prob.apply_A(v), prob.apply_A_reference(v), rtol=0, atol=1e-12)
         with pytest.raises(ValueError):
             prob.apply_A(np.zeros(n + 1))
+
+
+def test_kernel_cache_dir_follows_the_kernel_sources(tmp_path):
+    """Numba's cache directory is named by the modules that define kernels: an edit to one of
+    them (even one whose kernels only others call) moves it, an edit elsewhere does not, and the
+    running package's own directory is where Numba writes (``sandflow.kernel_cache_dir``)."""
+    import os
+    import sandflow
+    pkg = tmp_path / "pkg"
+    (pkg / "solver").mkdir(parents=True)
+    (pkg / "solver" / "kernels.py").write_text("import numba\n\n@numba.njit\ndef f(x):\n    return x\n")
+    (pkg / "solver" / "callers.py").write_text("import numba\nfrom .kernels import f\n")
+    (pkg / "scene.py").write_text("X = 1\n")
+    first = sandflow.kernel_cache_dir(pkg)
+    assert first.parent == pkg / "__pycache__" / "numba"
+    (pkg / "scene.py").write_text("X = 2\n")
+    assert sandflow.kernel_cache_dir(pkg) == first
+    (pkg / "solver" / "kernels.py").write_text("import numba\n\n@numba.njit\ndef f(x):\n    return 2 * x\n")
+    second = sandflow.kernel_cache_dir(pkg)
+    assert second != first and second.parent == first.parent
+    import numba
+    assert os.environ["NUMBA_CACHE_DIR"] == numba.config.CACHE_DIR
+    if sandflow.KERNEL_CACHE_DIR is not None:       # not a NUMBA_CACHE_DIR of the user's
+        assert numba.config.CACHE_DIR == sandflow.KERNEL_CACHE_DIR == str(sandflow.kernel_cache_dir())
