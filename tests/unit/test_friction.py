@@ -75,7 +75,8 @@ def test_stress_div_matrix_is_the_operator():
 def test_solve_on_support_equals_solve_over_all_unknowns(monkeypatch):
     """Unknowns of bound 0 are 0 at every feasible point: dropping them changes nothing."""
     import sandflow.solver.friction as friction
-    monkeypatch.setattr(friction, "CSR_SUPPORT_MAX", {2: 1.0, 3: 1.0})   # always CSR on it
+    monkeypatch.setattr(friction, "CSR_SUPPORT_MAX",                     # always CSR on it
+                        {"box": {2: 1.0, 3: 1.0}, "cone": {2: 1.0, 3: 1.0}})
     for shape in [(9, 7), (6, 5, 7)]:
         fp, p, p_wall, q_p = _friction_case(shape, 2)
         m = fp.bounds(0.5, p, p_wall)
@@ -152,7 +153,7 @@ def test_support_path_choice():
     nearly all are loaded; with bodies the stencil on the support or all unknowns."""
     from sandflow.solver import friction
     fp, *_ = _friction_case((6, 5, 7), 0)
-    lo, mid = friction.CSR_SUPPORT_MAX[3], friction.STENCIL_SUPPORT_MAX[3]
+    lo, mid = friction.CSR_SUPPORT_MAX["box"][3], friction.STENCIL_SUPPORT_MAX[3]
     coupled = friction.SUPPORT_FRACTION_MAX[3]
     assert fp.support_path(lo / 2, False) == "csr"
     assert fp.support_path(lo / 2, True) == "stencil"
@@ -162,6 +163,12 @@ def test_support_path_choice():
     if mid > lo:
         assert fp.support_path((lo + mid) / 2, False) == "stencil"
     assert fp.support_path(1.0, False) == ("stencil" if mid >= 1.0 else "all")
+    # the cone's stencil path is cheaper (its T^T a gather): CSR only below its own threshold
+    from sandflow.solver.friction_cone import ConeFrictionProblem
+    cone = ConeFrictionProblem(fp.mask)
+    cone_lo = friction.CSR_SUPPORT_MAX["cone"][3]
+    assert cone.support_path(cone_lo / 2, False) == "csr"
+    assert cone.support_path(cone_lo * 1.01, False) == "stencil"
 
 
 def test_traceless_projection_of_clipped_triples():

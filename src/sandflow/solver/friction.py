@@ -151,18 +151,20 @@ the support, ``solve_coupled``): ``bodies_3d``'s coupled QPs, 35% loaded, 0.157 
 without bodies now runs the stencil on its support, ``STENCIL_SUPPORT_MAX``.)"""
 
 
-CSR_SUPPORT_MAX = {2: 0.1, 3: 0.25}
-"""Per dimension, without bodies: up to this fraction of loaded unknowns the friction QP runs
-by the CSR normal product of the support's columns (``SupportOperator``, built per solve),
-above it by the stencil on the support (up to ``STENCIL_SUPPORT_MAX``). Measured
+CSR_SUPPORT_MAX = {"box": {2: 0.1, 3: 0.25}, "cone": {2: 0.1, 3: 0.15}}
+"""Per yield set and dimension, without bodies: up to this fraction of loaded unknowns the
+friction QP runs by the CSR normal product of the support's columns (``SupportOperator``, built
+per solve), above it by the stencil on the support (up to ``STENCIL_SUPPORT_MAX``). Measured
 (``benchmarks/bench_friction_paths.py``, captured final-pass QPs, ms per iteration with the
 CSR build, CSR vs stencil on the support, 2-core EPYC): 3D cone 40 / 38 / 33 / 28% loaded
 3.98 vs 3.09, 1.45 vs 0.80, 4.43 vs 3.33, 1.73 vs 1.26; 18% 3.96 vs 5.63 and 2.07 vs 2.46, 11%
-5.38 vs 8.42; 3D box 24% 2.24 vs 2.14, 12% 2.80 vs 4.49 (so 3D crosses near 0.23-0.25); 2D cone
+5.38 vs 8.42; 3D box 24% 2.24 vs 2.14, 12% 2.80 vs 4.49 (so 3D crossed near 0.23-0.25); 2D cone
 27 / 26 / 16 / 13% 0.431 vs 0.202, 0.467 vs 0.231, 0.674 vs 0.411, 0.660 vs 0.528, 2D box 26 /
 19% 0.395 vs 0.177, 0.332 vs 0.153 (2D: the stencil wins down to the lowest fraction measured,
-13%; CSR is kept below 0.1). Until session 11 CSR ran up to ``SUPPORT_FRACTION_MAX`` (0.3 /
-0.4); the two paths agree to rounding only."""
+13%; CSR is kept below 0.1). With the cone's T^T as a gather (451c887) its stencil path got
+faster: 3D cone 18% 1.72 vs 1.24 and 3.08 vs 2.67, 11% 3.01 vs 4.75, so the cone crosses near
+0.15 in 3D. Until session 11 CSR ran up to ``SUPPORT_FRACTION_MAX`` (0.3 / 0.4); the two paths
+agree to rounding only."""
 
 
 STENCIL_SUPPORT_MAX = {2: 0.8, 3: 1.0}
@@ -495,7 +497,7 @@ class FrictionProblem:
         dim = self.mask.grid.dim
         if coupled:
             return "stencil" if compiled and loaded <= SUPPORT_FRACTION_MAX[dim] else "all"
-        if loaded <= CSR_SUPPORT_MAX[dim]:
+        if loaded <= CSR_SUPPORT_MAX["cone" if self.ball_k else "box"][dim]:
             return "csr"
         return "stencil" if loaded <= STENCIL_SUPPORT_MAX[dim] else "all"
 
