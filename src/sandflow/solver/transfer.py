@@ -16,49 +16,6 @@ import numpy as np
 from .grid import Grid
 
 
-@nb.njit(cache=True)
-def _stencil(x, inv_h, shape, node, base, frac):
-    d = x.shape[0]
-    for a in range(d):
-        s = x[a] * inv_h - (0.0 if node[a] else 0.5)
-        i = int(np.floor(s))
-        f = s - i
-        if node[a]:
-            if i < 0:
-                i, f = 0, 0.0
-            elif i > shape[a] - 2:
-                i, f = shape[a] - 2, 1.0
-        base[a] = i
-        frac[a] = f
-
-
-@nb.njit(cache=True)
-def _corner(corner, base, frac, shape, strides):
-    w = 1.0
-    idx = 0
-    for a in range(base.shape[0]):
-        bit = (corner >> a) & 1
-        ia = base[a] + bit
-        w *= frac[a] if bit else 1.0 - frac[a]
-        if ia < 0:
-            ia = 0
-        elif ia >= shape[a]:
-            ia = shape[a] - 1
-        idx += ia * strides[a]
-    return w, idx
-
-
-@nb.njit(cache=True)
-def _strides(shape):
-    d = shape.shape[0]
-    strides = np.empty(d, np.int64)
-    acc = 1
-    for a in range(d - 1, -1, -1):
-        strides[a] = acc
-        acc *= shape[a]
-    return strides, acc
-
-
 @nb.njit(cache=True, inline="always")
 def _axis_stencil(x, inv_h, n, node):
     """Low and high sample index along one axis (folded into [0, n - 1]) and the high weight."""
@@ -76,53 +33,17 @@ def _axis_stencil(x, inv_h, n, node):
 
 
 @nb.njit(cache=True, inline="always")
-def _weights(x, inv_h, shape, node, idx, w):
-    """The 2^d samples of one particle: flat indices (C order) and multilinear weights, corner
-    by corner with the lowest axis varying fastest, w = w_0 w_1 ... in axis order (d = 2, 3)."""
-    x0, x1, fx = _axis_stencil(x[0], inv_h, shape[0], node[0])
-    y0, y1, fy = _axis_stencil(x[1], inv_h, shape[1], node[1])
-    if x.shape[0] == 2:
-        return _corners_2d(x0, x1, fx, y0, y1, fy, shape, idx, w)
-    z0, z1, fz = _axis_stencil(x[2], inv_h, shape[2], node[2])
-    return _corners_3d(x0, x1, fx, y0, y1, fy, z0, z1, fz, shape, idx, w)
-
-
-@nb.njit(cache=True, inline="always")
-def _corners_2d(x0, x1, fx, y0, y1, fy, shape, idx, w):
-    ny = shape[1]
-    idx[0], w[0] = x0 * ny + y0, (1.0 - fx) * (1.0 - fy)
-    idx[1], w[1] = x1 * ny + y0, fx * (1.0 - fy)
-    idx[2], w[2] = x0 * ny + y1, (1.0 - fx) * fy
-    idx[3], w[3] = x1 * ny + y1, fx * fy
-    return 4
-
-
-@nb.njit(cache=True, inline="always")
-def _corners_3d(x0, x1, fx, y0, y1, fy, z0, z1, fz, shape, idx, w):
-    ny, nz = shape[1], shape[2]
-    c = 0
-    for bz in range(2):
-        iz, wz = (z1, fz) if bz else (z0, 1.0 - fz)
-        for by in range(2):
-            iy, wy = (y1, fy) if by else (y0, 1.0 - fy)
-            idx[c], w[c] = (x0 * ny + iy) * nz + iz, (1.0 - fx) * wy * wz
-            idx[c + 1], w[c + 1] = (x1 * ny + iy) * nz + iz, fx * wy * wz
-            c += 2
-    return 8
-
-
-@nb.njit(cache=True, inline="always")
 def _square(x0, x1, fx, y0, y1, fy, ny):
-    """The 4 samples of ``_corners_2d`` as scalars: (flat indices, weights), same order and
-    the same products."""
+    """The 4 samples of one 2D particle (per-axis stencils from ``_axis_stencil``, ny the
+    layout's second extent): (flat indices in C order, multilinear weights), x varying fastest,
+    w = w_x w_y."""
     return ((x0 * ny + y0, x1 * ny + y0, x0 * ny + y1, x1 * ny + y1),
             ((1.0 - fx) * (1.0 - fy), fx * (1.0 - fy), (1.0 - fx) * fy, fx * fy))
 
 
 @nb.njit(cache=True, inline="always")
 def _cube(x0, x1, fx, y0, y1, fy, z0, z1, fz, ny, nz):
-    """The 8 samples of ``_corners_3d`` as scalars: (flat indices, weights), same order (x
-    fastest, then y, then z) and the same products (w_x w_y) w_z."""
+    """``_square`` in 3D: the 8 samples, x fastest, then y, then z, w = (w_x w_y) w_z."""
     a, b = (x0 * ny + y0) * nz, (x1 * ny + y0) * nz
     c, d = (x0 * ny + y1) * nz, (x1 * ny + y1) * nz
     gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
@@ -249,37 +170,10 @@ def gather_faces_kernel_3d(pos, f0, f1, f2, inv_h, shapes, out):
         out[p, 2] = _dot8(fz, f2)
 
 
-@nb.njit(cache=True)
-def scatter_kernel(pos, values, inv_h, shape, node):
-    """out[k, cell] = sum_p w_p(cell) values[p, k] (cells in C order; weights ``_weights``)."""
-    nk = values.shape[1]
-    out = np.zeros((nk, np.prod(shape)))
-    idx = np.empty(8, np.int64)
-    w = np.empty(8)
-    for p in range(pos.shape[0]):
-        for c in range(_weights(pos[p], inv_h, shape, node, idx, w)):
-            for k in range(nk):
-                out[k, idx[c]] += w[c] * values[p, k]
-    return out
-
-
-@nb.njit(cache=True)
-def gather_kernel(pos, fields, inv_h, shape, node):
-    """out[p, k] = sum_cell w_p(cell) fields[k, cell] (weights ``_weights``)."""
-    nk = fields.shape[0]
-    out = np.zeros((pos.shape[0], nk))
-    idx = np.empty(8, np.int64)
-    w = np.empty(8)
-    for p in range(pos.shape[0]):
-        for c in range(_weights(pos[p], inv_h, shape, node, idx, w)):
-            for k in range(nk):
-                out[p, k] += w[c] * fields[k, idx[c]]
-    return out
-
-
 @nb.njit(cache=True, inline="always")
 def _samples_one(x, inv_h, shape, node):
-    """``_weights`` as scalars: the 2^d samples of one layout (node flags per axis) in 2D or 3D."""
+    """The per-axis stencils of one layout (node flags per axis; z repeats y in 2D): the
+    arguments of ``_square`` / ``_cube``."""
     x0, x1, fx = _axis_stencil(x[0], inv_h, shape[0], node[0])
     y0, y1, fy = _axis_stencil(x[1], inv_h, shape[1], node[1])
     z0, z1, fz = _axis_stencil(x[-1], inv_h, shape[-1], node[-1])
@@ -310,6 +204,55 @@ def gather_one_kernel(pos, field, inv_h, shape, node, out):
             out[p] = _dot8(_cube(x0, x1, fx, y0, y1, fy, z0, z1, fz, shape[1], shape[-1]), field)
         else:
             out[p] = _dot4(_square(x0, x1, fx, y0, y1, fy, shape[1]), field)
+
+
+@nb.njit(cache=True, inline="always")
+def _add_columns(samples, out, values, p):
+    """out[k, i_c] += w_c values[p, k], corner by corner, then column by column."""
+    idx, w = samples
+    for c in range(len(idx)):
+        for k in range(out.shape[0]):
+            out[k, idx[c]] += w[c] * values[p, k]
+
+
+@nb.njit(cache=True, inline="always")
+def _dot_columns(samples, fields, out, p):
+    """out[p, k] += w_c fields[k, i_c], corner by corner, then column by column."""
+    idx, w = samples
+    for c in range(len(idx)):
+        for k in range(fields.shape[0]):
+            out[p, k] += w[c] * fields[k, idx[c]]
+
+
+@nb.njit(cache=True)
+def scatter_kernel(pos, values, inv_h, shape, node):
+    """out[k, cell] = sum_p w_p(cell) values[p, k] (cells in C order; the samples of
+    ``_square`` / ``_cube`` on the layout of shape ``shape`` and node flags ``node``)."""
+    out = np.zeros((values.shape[1], np.prod(shape)))
+    three = pos.shape[1] == 3
+    for p in range(pos.shape[0]):
+        x0, x1, fx, y0, y1, fy, z0, z1, fz = _samples_one(pos[p], inv_h, shape, node)
+        if three:
+            _add_columns(_cube(x0, x1, fx, y0, y1, fy, z0, z1, fz, shape[1], shape[-1]), out,
+                         values, p)
+        else:
+            _add_columns(_square(x0, x1, fx, y0, y1, fy, shape[1]), out, values, p)
+    return out
+
+
+@nb.njit(cache=True)
+def gather_kernel(pos, fields, inv_h, shape, node):
+    """out[p, k] = sum_cell w_p(cell) fields[k, cell] (the samples of ``scatter_kernel``)."""
+    out = np.zeros((pos.shape[0], fields.shape[0]))
+    three = pos.shape[1] == 3
+    for p in range(pos.shape[0]):
+        x0, x1, fx, y0, y1, fy, z0, z1, fz = _samples_one(pos[p], inv_h, shape, node)
+        if three:
+            _dot_columns(_cube(x0, x1, fx, y0, y1, fy, z0, z1, fz, shape[1], shape[-1]), fields,
+                         out, p)
+        else:
+            _dot_columns(_square(x0, x1, fx, y0, y1, fy, shape[1]), fields, out, p)
+    return out
 
 
 def _layout(grid: Grid, face_axis: int | None):
