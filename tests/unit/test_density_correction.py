@@ -152,3 +152,40 @@ def test_pressure_does_not_turn_leftover_overfill_into_a_rebound():
     h_dt = 0.02 / 0.01
     assert speeds[100.0] > 10 * 1e-3 * h_dt, speeds           # measured 0.08 m/s
     assert speeds[1e-3] <= 4 * 1e-3 * h_dt, speeds
+
+
+def test_compiled_particle_kernels_give_the_numpy_formulas_bit_for_bit():
+    """The density pass's particle work in compiled loops (selection of the particles in flagged
+    cells, the clamp of their displacement, the push back into the domain) gives exactly the
+    NumPy formulas it replaced, in 2D and 3D, with particles on and past the domain's faces."""
+    from sandflow.solver.colliders import push_out
+    from sandflow.solver.density_correction import clamp_to_metres, particles_in
+    rng = np.random.default_rng(1)
+    for shape in ((10, 8), (10, 8, 6)):
+        dim = len(shape)
+        grid = Grid(shape, 0.1)
+        pos = rng.uniform(-0.3, 1.3, (4000, dim)) * grid.size
+        pos[:10] = 0.0
+        pos[10:20] = grid.size
+        near = rng.random(shape) < 0.3
+        cell = np.clip((pos / 0.1).astype(np.int64), 0, np.array(shape) - 1)
+        got = particles_in(near.reshape(shape + (1,) * (3 - dim)), pos, 0.1)
+        assert np.array_equal(got, np.flatnonzero(near[tuple(cell.T)]))
+
+        dx = rng.standard_normal((4000, dim)) * 0.3
+        dx[:5] = 0.0
+        want = dx * np.minimum(1.0, 0.25 / np.maximum(np.linalg.norm(dx, axis=1, keepdims=True),
+                                                      1e-300)) * 0.02
+        clamp_to_metres(dx, 0.25, 0.02)
+        assert np.array_equal(dx, want)
+
+        v = rng.standard_normal(pos.shape)
+        eps = 1e-6 * grid.cell_size
+        low, high = pos < eps, pos > grid.size - eps
+        want_x = np.clip(pos, eps, grid.size - eps)
+        want_v = v.copy()
+        want_v[low & (v < 0)] = 0.0
+        want_v[high & (v > 0)] = 0.0
+        push_out(grid, [], pos, v)
+        assert np.array_equal(pos, want_x) and np.array_equal(v, want_v)
+        assert (low.any() and high.any())

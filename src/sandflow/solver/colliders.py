@@ -191,11 +191,15 @@ def push_out(grid: Grid, colliders, x: np.ndarray, v: np.ndarray, margin: float 
     surface (in place), and remove the velocity component pointing into it."""
     h = grid.cell_size
     eps = margin * h
-    size = grid.size
-    low, high = x < eps, x > size - eps
-    x[:] = np.clip(x, eps, size - eps)
-    v[low & (v < 0)] = 0.0
-    v[high & (v > 0)] = 0.0
+    if x.dtype == np.float64 and v.dtype == np.float64 and x.shape == v.shape and x.ndim == 2:
+        from .contact_kernels import push_into_domain   # Numba: not at the parser's import
+        push_into_domain(x, v, eps, np.asarray(grid.size, dtype=np.float64) - eps)
+    else:
+        size = grid.size
+        low, high = x < eps, x > size - eps
+        x[:] = np.clip(x, eps, size - eps)
+        v[low & (v < 0)] = 0.0
+        v[high & (v > 0)] = 0.0
     for col in colliders:
         box = col.snapped(grid)
         lo, hi = np.asarray(box.lo), np.asarray(box.hi)

@@ -13,6 +13,7 @@ the particles, which move without changing velocity. Displacements are clamped p
 """
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 from .grid import SolidMask, pad_axis, take
@@ -66,13 +67,46 @@ class DensityCorrection:
         for a in range(grid.dim):          # dilate by one cell along each axis in turn: 3^d
             pad = pad_axis(near, a)
             near = near | take(pad, a, None, -2) | take(pad, a, 2, None)
-        cell = np.clip((pos / grid.cell_size).astype(np.int64), 0, np.array(grid.shape) - 1)
-        return np.flatnonzero(near[tuple(cell.T)])
+        return particles_in(near.reshape(near.shape + (1,) * (3 - near.ndim)), pos,
+                            float(grid.cell_size))
 
     def particle_displacement(self, pos, face_disp, max_cells):
         """Interpolated displacement [m], its length clamped to max_cells cells."""
         grid = self.mask.grid
         dx = gather_face_vector(grid, pos, face_disp)
-        length = np.linalg.norm(dx, axis=1, keepdims=True)
-        scale = np.minimum(1.0, max_cells / np.maximum(length, 1e-300))
-        return dx * scale * grid.cell_size
+        clamp_to_metres(dx, float(max_cells), float(grid.cell_size))
+        return dx
+
+
+@nb.njit(cache=True)
+def particles_in(cells, pos, h):
+    """Indices (ascending) of the particles whose cell, clip(trunc(pos / h), 0, shape - 1) per
+    axis, is flagged in ``cells`` (bool, 3 axes; a 2D grid's with a trailing axis of 1)."""
+    n, dim = pos.shape
+    shape = cells.shape
+    out = np.empty(n, dtype=np.int64)
+    count = 0
+    for i in range(n):
+        c0 = min(max(int(pos[i, 0] / h), 0), shape[0] - 1)
+        c1 = min(max(int(pos[i, 1] / h), 0), shape[1] - 1)
+        c2 = min(max(int(pos[i, 2] / h), 0), shape[2] - 1) if dim == 3 else 0
+        if cells[c0, c1, c2]:
+            out[count] = i
+            count += 1
+    return out[:count]
+
+
+@nb.njit(cache=True)
+def clamp_to_metres(dx, max_cells, h):
+    """In place, per row (a particle's displacement in cells): dx = dx min(1, max_cells / |dx|) h,
+    with |dx| the Euclidean length (max(|dx|, 1e-300) in the division). The same operations in
+    the same order as the NumPy ``dx * minimum(1, max_cells / maximum(norm(dx, axis=1),
+    1e-300)) * h``, so bit for bit its result."""
+    n, dim = dx.shape
+    for i in range(n):
+        sq = dx[i, 0] * dx[i, 0]
+        for a in range(1, dim):
+            sq += dx[i, a] * dx[i, a]
+        scale = min(1.0, max_cells / max(np.sqrt(sq), 1e-300))
+        for a in range(dim):
+            dx[i, a] = dx[i, a] * scale * h

@@ -344,11 +344,12 @@ def correct_density(model: Model, region: Region, state: State, fields: GridFiel
             # only the particles the displacement reaches move; phi changes by their splat at
             # the new place less their splat at the old (the same sums as a re-splat, to
             # rounding); the passes need phi only, the fields are splatted once after them
-            sel = region.density.moving(state.x - region.origin, face_disp)
+            pos = state.x - region.origin
+            sel = region.density.moving(pos, face_disp)
             last = passes + 1 == s.density_passes
             if 2 * sel.size > state.count:      # most of them: move all, re-splat phi
-                state.x += region.density.particle_displacement(
-                    state.x - region.origin, face_disp, s.max_correction)
+                state.x += region.density.particle_displacement(pos, face_disp,
+                                                                s.max_correction)
                 push_out(model.grid, model.colliders, state.x, state.v)
                 if last:
                     fields = particles_to_grid(model, state, region)
