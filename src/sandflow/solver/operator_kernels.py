@@ -153,13 +153,20 @@ def _pressure_pass_last(p, w, c, q, r, walls):
 @nb.njit(cache=True)
 def pressure_apply_2d(vec, c0, c1, walls):
     """D1^T D1 vec in 2D; c0, c1 from ``face_classes(mask, walls)``."""
+    out = np.empty_like(vec)
+    pressure_apply_2d_into(vec, out, c0, c1, walls)
+    return out
+
+
+@nb.njit(cache=True)
+def pressure_apply_2d_into(vec, out, c0, c1, walls):
+    """``pressure_apply_2d`` into ``out`` (vec's size, not vec)."""
     nx, ny = c1.shape[0], c0.shape[1]
     n = nx * ny
     m0 = (nx + 1) * ny
     m1 = nx * (ny + 1)
-    if vec.size != (n + m0 + m1 if walls else n):
+    if vec.size != (n + m0 + m1 if walls else n) or out.size != vec.size:
         raise ValueError("vector size does not match the grid")
-    out = np.empty_like(vec)
     p = vec[:n]
     q = out[:n]
     if walls:
@@ -172,20 +179,26 @@ def pressure_apply_2d(vec, c0, c1, walls):
                    dst[o:o + m0].reshape((1, nx + 1, ny)), True, walls)
     _pressure_pass_last(p.reshape((nx, ny)), src[o + m0:o + m0 + m1].reshape((nx, ny + 1)), c1,
                         q.reshape((nx, ny)), dst[o + m0:o + m0 + m1].reshape((nx, ny + 1)), walls)
-    return out
 
 
 @nb.njit(cache=True)
 def pressure_apply_3d(vec, c0, c1, c2, walls):
     """D1^T D1 vec in 3D; c0, c1, c2 from ``face_classes(mask, walls)``."""
+    out = np.empty_like(vec)
+    pressure_apply_3d_into(vec, out, c0, c1, c2, walls)
+    return out
+
+
+@nb.njit(cache=True)
+def pressure_apply_3d_into(vec, out, c0, c1, c2, walls):
+    """``pressure_apply_3d`` into ``out`` (vec's size, not vec)."""
     nx, ny, nz = c1.shape[0], c0.shape[1], c0.shape[2]
     n = nx * ny * nz
     m0 = (nx + 1) * ny * nz
     m1 = nx * (ny + 1) * nz
     m2 = nx * ny * (nz + 1)
-    if vec.size != (n + m0 + m1 + m2 if walls else n):
+    if vec.size != (n + m0 + m1 + m2 if walls else n) or out.size != vec.size:
         raise ValueError("vector size does not match the grid")
-    out = np.empty_like(vec)
     p = vec[:n]
     q = out[:n]
     if walls:
@@ -204,7 +217,6 @@ def pressure_apply_3d(vec, c0, c1, c2, walls):
     _pressure_pass_last(p.reshape((nx * ny, nz)), w2.reshape((nx * ny, nz + 1)),
                         c2.reshape((nx * ny, nz + 1)), q.reshape((nx * ny, nz)),
                         r2.reshape((nx * ny, nz + 1)), walls)
-    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -432,11 +444,22 @@ def pressure_apply_flat(vec, shape, c0, c1, c2, walls):
     """``pressure_apply_2d`` / ``_3d`` with the face classes flattened (1D, C order) and the grid
     shape as a tuple of 3 (nz = 0 for 2D), so that one compiled solver (``qp_kernels.
     mprgp_pressure``) serves both dimensions."""
+    out = np.empty_like(vec)
+    pressure_apply_flat_into(vec, out, shape, c0, c1, c2, walls)
+    return out
+
+
+@nb.njit(cache=True)
+def pressure_apply_flat_into(vec, out, shape, c0, c1, c2, walls):
+    """``pressure_apply_flat`` into ``out`` (vec's size, not vec): no allocation, which for the
+    solver's repeated products saves the page faults of a fresh large array per call."""
     nx, ny, nz = shape
     if nz == 0:
-        return pressure_apply_2d(vec, c0.reshape((nx + 1, ny)), c1.reshape((nx, ny + 1)), walls)
-    return pressure_apply_3d(vec, c0.reshape((nx + 1, ny, nz)), c1.reshape((nx, ny + 1, nz)),
-                             c2.reshape((nx, ny, nz + 1)), walls)
+        pressure_apply_2d_into(vec, out, c0.reshape((nx + 1, ny)), c1.reshape((nx, ny + 1)),
+                               walls)
+    else:
+        pressure_apply_3d_into(vec, out, c0.reshape((nx + 1, ny, nz)),
+                               c1.reshape((nx, ny + 1, nz)), c2.reshape((nx, ny, nz + 1)), walls)
 
 
 # --------------------------------------------------------------------------------------------

@@ -20,7 +20,7 @@ import numpy as np
 
 from .operator_kernels import (box_to_cone_into, cone_to_box_into, coupled_apply, csr_normal_apply_into,
                       friction_apply_2d, friction_apply_2d_into, friction_apply_3d,
-                      friction_apply_3d_into, pressure_apply_flat)
+                      friction_apply_3d_into, pressure_apply_flat_into)
 
 
 @nb.njit(cache=True, inline="always")
@@ -489,30 +489,33 @@ def apgd_stencil(shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, *, 
 # ---- MPRGP on the pressure operator, the whole loop compiled ---------------------------------
 
 @nb.njit(cache=True)
-def _apply_compact(v, var, full, shape, c0, c1, c2, walls, coupled, cp):
-    """A1 (plus, when ``coupled``, the bodies' term D^T E D: ``operator_kernels.coupled_apply`` with
-    the arrays ``cp`` of a ``CoupledTerm``) restricted to the entries ``var`` (the others fixed
-    at 0): full[var] = v, then (A full)[var]; ``full`` is a scratch vector of the whole
-    layout, 0 outside var."""
+def _apply_compact(v, out, var, full, afull, shape, c0, c1, c2, walls, coupled, cp):
+    """out = A1 v (plus, when ``coupled``, the bodies' term D^T E D: ``operator_kernels.
+    coupled_apply`` with the arrays ``cp`` of a ``CoupledTerm``) restricted to the entries
+    ``var`` (the others fixed at 0): full[var] = v, then (A full)[var]; ``full`` is a scratch
+    vector of the whole layout, 0 outside var, ``afull`` one for A full (no allocation)."""
     for k in range(var.size):
         full[var[k]] = v[k]
-    out = pressure_apply_flat(full, shape, c0, c1, c2, walls)
+    pressure_apply_flat_into(full, afull, shape, c0, c1, c2, walls)
     if coupled:
-        coupled_apply(full, out, cp[0], cp[1], cp[2], cp[3], cp[4], cp[5], cp[6], cp[7], cp[8],
-                       cp[9])
-    res = np.empty(var.size)
+        coupled_apply(full, afull, cp[0], cp[1], cp[2], cp[3], cp[4], cp[5], cp[6], cp[7],
+                      cp[8], cp[9])
     for k in range(var.size):
-        res[k] = out[var[k]]
-    return res
+        out[k] = afull[var[k]]
 
 
 @nb.njit(cache=True)
-def _gradient(x, var, full, shape, c0, c1, c2, walls, coupled, cp, b):
-    """A x + b on the entries var (``_apply_compact``)."""
-    g = _apply_compact(x, var, full, shape, c0, c1, c2, walls, coupled, cp)
+def _gradient(x, g, var, full, afull, shape, c0, c1, c2, walls, coupled, cp, b):
+    """g = A x + b on the entries var (``_apply_compact``)."""
+    _apply_compact(x, g, var, full, afull, shape, c0, c1, c2, walls, coupled, cp)
     for i in range(g.size):
         g[i] += b[i]
-    return g
+
+
+@nb.njit(cache=True)
+def _copy_into(src, dst):
+    for i in range(src.size):
+        dst[i] = src[i]
 
 
 @nb.njit(cache=True)
@@ -522,16 +525,21 @@ def mprgp_pressure(shape, c0, c1, c2, walls, coupled, cp, var, n_full, b, lo, hi
     classes, walls; plus the bodies' coupling term when ``coupled``, see ``_apply_compact``)
     restricted to the entries ``var`` (the others are fixed at 0 and left out;
     b, lo, hi, x0 are given on var), as one compiled loop: the same steps, stopping rule and
-    drift control as ``qp.mprgp`` with expansion step abar on the same restricted problem.
+    drift control as ``qp.mprgp`` with expansion step abar on the same restricted problem. Its
+    vectors are allocated once (a fresh array per product cost page faults).
     Returns (x on var, iterations, matvecs, residual, the tolerance used)."""
     n = b.size
     full = np.zeros(n_full)
+    afull = np.empty(n_full)
     x = np.empty(n)
     for i in range(n):
         x[i] = _clip(x0[i], lo[i], hi[i])
     phi = np.empty(n)
     beta = np.empty(n)
-    g = _gradient(x, var, full, shape, c0, c1, c2, walls, coupled, cp, b)
+    g = np.empty(n)
+    Ap = np.empty(n)            # A p, or A beta in a proportioning step
+    g_half = np.empty(n)
+    _gradient(x, g, var, full, afull, shape, c0, c1, c2, walls, coupled, cp, b)
     calls = 1
     bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
     tol = max(tol, rtol * res)
@@ -543,21 +551,23 @@ def mprgp_pressure(shape, c0, c1, c2, walls, coupled, cp, var, n_full, b, lo, hi
         if res <= tol:
             if exact:
                 break
-            g = _gradient(x, var, full, shape, c0, c1, c2, walls, coupled, cp, b)  # confirm
+            _gradient(x, g, var, full, afull, shape, c0, c1, c2, walls, coupled, cp, b)  # confirm
             calls += 1
             bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
-            p = phi.copy()
+            _copy_into(phi, p)
             since_exact = 0
             exact = True
             continue
         it += 1
         if bb <= pp:
-            if not dot(g, p) > 0.0:         # safeguard: restart CG on the free gradient
-                p = phi.copy()
-            Ap = _apply_compact(p, var, full, shape, c0, c1, c2, walls, coupled, cp)
+            gp = dot(g, p)
+            if not gp > 0.0:            # safeguard: restart CG on the free gradient
+                _copy_into(phi, p)
+                gp = dot(g, p)
+            _apply_compact(p, Ap, var, full, afull, shape, c0, c1, c2, walls, coupled, cp)
             calls += 1
             pAp = dot(p, Ap)
-            a_cg = dot(g, p) / pAp if pAp > 0 else np.inf
+            a_cg = gp / pAp if pAp > 0 else np.inf
             a_f = max_step(x, p, lo, hi)
             if a_cg <= a_f and np.isfinite(a_cg):        # conjugate gradient step
                 step_and_project(x, a_cg, p, lo, hi)
@@ -567,36 +577,37 @@ def mprgp_pressure(shape, c0, c1, c2, walls, coupled, cp, var, n_full, b, lo, hi
                 since_exact += 1
             elif np.isfinite(a_f):                       # expansion step
                 step_and_project(x, a_f, p, lo, hi)
-                g_half = g - a_f * Ap
+                for i in range(n):
+                    g_half[i] = g[i] - a_f * Ap[i]
                 mprgp_split(x, g_half, lo, hi, abar, phi, beta)
                 step_and_project(x, abar, phi, lo, hi)
-                g = _gradient(x, var, full, shape, c0, c1, c2, walls, coupled, cp, b)
+                _gradient(x, g, var, full, afull, shape, c0, c1, c2, walls, coupled, cp, b)
                 calls += 1
                 bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
-                p = phi.copy()
+                _copy_into(phi, p)
                 since_exact = 0
             else:                                        # unbounded below along p
                 break
         else:                                            # proportioning step
-            Ad = _apply_compact(beta, var, full, shape, c0, c1, c2, walls, coupled, cp)
+            _apply_compact(beta, Ap, var, full, afull, shape, c0, c1, c2, walls, coupled, cp)
             calls += 1
-            dAd = dot(beta, Ad)
+            dAd = dot(beta, Ap)
             a = min(bb / dAd if dAd > 0 else np.inf, max_step(x, beta, lo, hi))
             if not np.isfinite(a):
                 break
             step_and_project(x, a, beta, lo, hi)
-            axpy(g, -a, Ad)
+            axpy(g, -a, Ap)
             bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
-            p = phi.copy()
+            _copy_into(phi, p)
             since_exact += 1
         if since_exact >= 50:                            # drift control
-            g = _gradient(x, var, full, shape, c0, c1, c2, walls, coupled, cp, b)
+            _gradient(x, g, var, full, afull, shape, c0, c1, c2, walls, coupled, cp, b)
             calls += 1
             bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
             since_exact = 0
         exact = since_exact == 0
     if not exact:
-        g = _gradient(x, var, full, shape, c0, c1, c2, walls, coupled, cp, b)
+        _gradient(x, g, var, full, afull, shape, c0, c1, c2, walls, coupled, cp, b)
         calls += 1
         bb, pp, res = mprgp_split(x, g, lo, hi, abar, phi, beta)
     return x, it, calls, res, tol
