@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from sandflow.solver.friction_cone import ConeFrictionProblem, interior_edges, surface_load
+from sandflow.solver.friction_cone import (SURFACE_LOAD_PHI, ConeFrictionProblem, interior_edges,
+                                          surface_load)
 from sandflow.solver.grid import Grid, SolidMask
 from sandflow.solver.qp_kernels import project_balls_into
 
@@ -226,3 +227,64 @@ def test_surface_load_in_a_layer():
     phi2[4:] = 0.0
     load2 = surface_load(mask, p2, phi2)
     assert np.allclose(load2[3, :9], load[3, :9])
+
+
+def _edge_pressure_numpy(mask, p_cell, p_wall):
+    """``friction.edge_pressure`` as NumPy array arithmetic (its formula before it was compiled)."""
+    from sandflow.solver.grid import pad_axis, take
+    grid = mask.grid
+    fluid = mask.fluid_cell.astype(float)
+    out = []
+    for i, j in grid.edge_pairs:
+        ni, nj = grid.shape[i] + 1, grid.shape[j] + 1
+        pc, fc = pad_axis(pad_axis(p_cell, i), j), pad_axis(pad_axis(fluid, i), j)
+        cell_sum = sum(take(take(pc, i, di, di + ni), j, dj, dj + nj) for di in (0, 1) for dj in (0, 1))
+        cell_cnt = sum(take(take(fc, i, di, di + ni), j, dj, dj + nj) for di in (0, 1) for dj in (0, 1))
+        wall_sum = wall_cnt = 0.0
+        for face_axis, other in ((i, j), (j, i)):
+            pw = pad_axis(p_wall[face_axis], other)
+            wf = pad_axis(mask.wall_face[face_axis].astype(float), other)
+            n = grid.shape[other] + 1
+            wall_sum = wall_sum + take(pw, other, 0, n) + take(pw, other, 1, n + 1)
+            wall_cnt = wall_cnt + take(wf, other, 0, n) + take(wf, other, 1, n + 1)
+        out.append(np.where(wall_cnt > 0, wall_sum / np.maximum(wall_cnt, 1),
+                            cell_sum / np.maximum(cell_cnt, 1)))
+    return out
+
+
+def _surface_load_numpy(mask, p_cell, phi):
+    """``friction_cone.surface_load`` as NumPy array arithmetic (before it was compiled)."""
+    from sandflow.solver.grid import pad_axis, take
+    fluid = mask.fluid_cell
+    p = np.where(fluid, p_cell, 0.0)
+    rise_sq = np.zeros_like(p)
+    for a in range(mask.grid.dim):
+        pp, fp = pad_axis(p, a, value=0.0), pad_axis(fluid, a, value=False)
+        p_lo, p_hi = take(pp, a, None, -2), take(pp, a, 2, None)
+        f_lo, f_hi = take(fp, a, None, -2), take(fp, a, 2, None)
+        lo = np.where(f_lo, p_lo, np.where(f_hi, 2.0 * p - p_hi, -np.inf))
+        hi = np.where(f_hi, p_hi, np.where(f_lo, 2.0 * p - p_lo, -np.inf))
+        rise = np.maximum(np.maximum(lo, hi) - p, 0.0)
+        rise_sq += rise * rise
+    keep = fluid if phi is None else fluid & (phi >= SURFACE_LOAD_PHI)
+    return np.where(keep, p + 0.5 * np.sqrt(rise_sq), p)
+
+
+def test_compiled_bound_loads_give_the_numpy_formulas_bit_for_bit():
+    """The edges' bounding pressure and the cells' reconstructed load, compiled, equal their
+    NumPy formulas exactly: 2D and 3D grids (one a single cell thick), solid cells, wall faces
+    with their own pressures, phi given or not."""
+    from sandflow.solver.friction import edge_pressure
+    rng = np.random.default_rng(3)
+    for shape in ((9, 7), (7, 6, 5), (1, 5), (4, 1, 3)):
+        grid = Grid(shape, 0.1)
+        solid = rng.random(shape) < 0.25
+        mask = SolidMask(grid, solid)
+        p = rng.random(shape) * (rng.random(shape) < 0.7)
+        p_wall = [rng.random(grid.face_shape(a)) * mask.wall_face[a] for a in range(grid.dim)]
+        assert any(w.any() for w in mask.wall_face)
+        for want, got in zip(_edge_pressure_numpy(mask, p, p_wall), edge_pressure(mask, p, p_wall)):
+            assert np.array_equal(want, got)
+        for phi in (None, rng.random(shape)):
+            assert np.array_equal(_surface_load_numpy(mask, p, phi),
+                                  surface_load(mask, p, phi))

@@ -30,7 +30,8 @@ import scipy.sparse as sp
 
 from .config import YieldSet
 from .grid import SolidMask, pad_axis, take
-from .operator_kernels import csr_normal_apply, csr_transpose_apply, face_classes, friction_apply_2d, friction_apply_3d
+from .operator_kernels import (csr_normal_apply, csr_transpose_apply, edge_pressure_pair,
+                               face_classes, friction_apply_2d, friction_apply_3d)
 from .operators import stress_div, stress_div_adjoint
 from .packing import Packing
 from .qp import BoxProjector, QPResult, apgd
@@ -73,28 +74,28 @@ class TracelessBoxProjector:
 
 
 def edge_pressure(mask: SolidMask, p_cell: np.ndarray, p_wall: list[np.ndarray]) -> list[np.ndarray]:
-    """Pressure that bounds each off-diagonal stress (see module docstring)."""
+    """Pressure that bounds each off-diagonal stress (see module docstring), per edge pair: on
+    an edge with wall faces the mean of their wall pressures, else the mean of the pressures of
+    the fluid cells around it (``operator_kernels.edge_pressure_pair``)."""
     grid = mask.grid
-    fluid = mask.fluid_cell.astype(float)
+    fluid = mask.fluid_cell.astype(np.float64)
+    wall = [mask.wall_face[a].astype(np.float64) for a in range(grid.dim)]
     out = []
     for i, j in grid.edge_pairs:
-        pc = pad_axis(pad_axis(p_cell, i), j)
-        fc = pad_axis(pad_axis(fluid, i), j)
-        cell_sum = sum(take(take(pc, i, di, di + grid.shape[i] + 1), j, dj, dj + grid.shape[j] + 1)
-                       for di in (0, 1) for dj in (0, 1))
-        cell_cnt = sum(take(take(fc, i, di, di + grid.shape[i] + 1), j, dj, dj + grid.shape[j] + 1)
-                       for di in (0, 1) for dj in (0, 1))
-        wall_sum = 0.0
-        wall_cnt = 0.0
-        for face_axis, other in ((i, j), (j, i)):
-            pw = pad_axis(p_wall[face_axis], other)
-            wf = pad_axis(mask.wall_face[face_axis].astype(float), other)
-            n = grid.shape[other] + 1
-            wall_sum = wall_sum + take(pw, other, 0, n) + take(pw, other, 1, n + 1)
-            wall_cnt = wall_cnt + take(wf, other, 0, n) + take(wf, other, 1, n + 1)
-        out.append(np.where(wall_cnt > 0, wall_sum / np.maximum(wall_cnt, 1),
-                            cell_sum / np.maximum(cell_cnt, 1)))
+        order = (i, j, 3 - i - j) if grid.dim == 3 else (0, 1, 2)
+        res = np.empty(grid.edge_shape(i, j))
+        edge_pressure_pair(*(_three_axes(v, order) for v in (
+            np.asarray(p_cell, dtype=np.float64), fluid, np.asarray(p_wall[i], dtype=np.float64),
+            np.asarray(p_wall[j], dtype=np.float64), wall[i], wall[j], res)))
+        out.append(res)
     return out
+
+
+def _three_axes(arr: np.ndarray, order) -> np.ndarray:
+    """A view of a grid array with 3 axes in ``order`` (a 2D one gets a trailing axis of 1)."""
+    if arr.ndim == 2:
+        return arr[:, :, None]
+    return np.moveaxis(arr, order, (0, 1, 2))
 
 
 def stress_div_matrix(mask: SolidMask, diag_basis: np.ndarray, packing: Packing) -> sp.csc_matrix:

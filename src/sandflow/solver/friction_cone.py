@@ -52,7 +52,7 @@ import scipy.sparse as sp
 from .config import YieldSet
 from .friction import FrictionProblem, edge_pressure
 from .grid import SolidMask, pad_axis, take
-from .operator_kernels import box_to_cone, cone_to_box
+from .operator_kernels import box_to_cone, cone_to_box, surface_load_kernel
 from .packing import Packing
 from .qp_kernels import ball_gradient_step, ball_residual, cone_apply_flat, project_balls_into
 
@@ -70,22 +70,13 @@ def surface_load(mask: SolidMask, p_cell: np.ndarray, phi: np.ndarray | None) ->
     in cells with phi >= SURFACE_LOAD_PHI
     (all fluid cells when phi is None); p elsewhere. See the module docstring."""
     fluid = mask.fluid_cell
-    p = np.where(fluid, p_cell, 0.0)
-    rise_sq = np.zeros_like(p)
-    for a in range(mask.grid.dim):
-        pp = pad_axis(p, a, value=0.0)
-        fp = pad_axis(fluid, a, value=False)
-        p_lo, p_hi = take(pp, a, None, -2), take(pp, a, 2, None)
-        f_lo, f_hi = take(fp, a, None, -2), take(fp, a, 2, None)
-        # a solid neighbour stands for the linear extrapolation from the other side (a wall
-        # carries the gradient on: the bottom row of a layer rises towards the floor)
-        lo = np.where(f_lo, p_lo, np.where(f_hi, 2.0 * p - p_hi, -np.inf))
-        hi = np.where(f_hi, p_hi, np.where(f_lo, 2.0 * p - p_lo, -np.inf))
-        rise = np.maximum(np.maximum(lo, hi) - p, 0.0)
-        rise_sq += rise * rise
-    out = p + 0.5 * np.sqrt(rise_sq)
-    keep = fluid if phi is None else fluid & (phi >= SURFACE_LOAD_PHI)
-    return np.where(keep, out, p)
+    out = np.empty(mask.grid.shape)
+    phi_arr = fluid if phi is None else np.asarray(phi, dtype=np.float64)
+    three = (lambda a: a[:, :, None]) if mask.grid.dim == 2 else (lambda a: a)
+    surface_load_kernel(three(np.asarray(p_cell, dtype=np.float64)), three(fluid),
+                        three(np.asarray(phi_arr, dtype=np.float64)), SURFACE_LOAD_PHI,
+                        phi is not None, mask.grid.dim, three(out))
+    return out
 
 
 def interior_edges(mask: SolidMask) -> list[np.ndarray]:

@@ -699,3 +699,93 @@ def coupled_apply(v, out, cols, coefs, w, ptr, pos, phi, rows, minv, y, z):
     for f in range(nf):
         for j in range(k):
             out[cols[f, j]] += coefs[f, j] * z[f]
+
+
+# --------------------------------------------------------------------------------------------
+# The friction bounds' loads on the grid (``friction.edge_pressure``, ``friction_cone.
+# surface_load``): 3-axis views (a 2D grid's with a trailing axis of 1), one pass each.
+# --------------------------------------------------------------------------------------------
+
+@nb.njit(cache=True)
+def edge_pressure_pair(p_cell, fluid, pw_i, pw_j, wf_i, wf_j, out):
+    """The bounding pressure of one edge pair's off-diagonal stresses (``friction.
+    edge_pressure``), the pair's two axes first (views moved so; the third axis last): at edge
+    (a, b, c), between cells a - 1, a along the first axis and b - 1, b along the second, the
+    mean of the wall pressures of the wall faces on it where there are any,
+        (((0 + pw_i[a, b - 1]) + pw_i[a, b]) + pw_j[a - 1, b]) + pw_j[a, b]  over the same
+        sum of the wall flags wf,
+    else the mean of the fluid cells' pressures, ((((0 + p[a-1, b-1]) + p[a-1, b]) + p[a, b-1])
+    + p[a, b]) over the same sum of the fluid flags, each count at least 1; out of range counts
+    0. The same additions in the same order as the NumPy formula, so bit for bit its value."""
+    n0, n1, n2 = p_cell.shape
+    for a in range(n0 + 1):
+        for b in range(n1 + 1):
+            for c in range(n2):
+                cs = 0.0
+                cc = 0.0
+                for da in (-1, 0):
+                    for db in (-1, 0):
+                        ia, ib = a + da, b + db
+                        if 0 <= ia < n0 and 0 <= ib < n1:
+                            cs = cs + p_cell[ia, ib, c]
+                            cc = cc + fluid[ia, ib, c]
+                        else:
+                            cs = cs + 0.0
+                            cc = cc + 0.0
+                ws = 0.0
+                wc = 0.0
+                for db in (-1, 0):          # the faces normal to the first axis
+                    ib = b + db
+                    if 0 <= ib < n1:
+                        ws = ws + pw_i[a, ib, c]
+                        wc = wc + wf_i[a, ib, c]
+                    else:
+                        ws = ws + 0.0
+                        wc = wc + 0.0
+                for da in (-1, 0):          # the faces normal to the second axis
+                    ia = a + da
+                    if 0 <= ia < n0:
+                        ws = ws + pw_j[ia, b, c]
+                        wc = wc + wf_j[ia, b, c]
+                    else:
+                        ws = ws + 0.0
+                        wc = wc + 0.0
+                if wc > 0:
+                    out[a, b, c] = ws / max(wc, 1.0)
+                else:
+                    out[a, b, c] = cs / max(cc, 1.0)
+
+
+@nb.njit(cache=True)
+def surface_load_kernel(p_cell, fluid, phi, phi_min, use_phi, dim, out):
+    """``friction_cone.surface_load`` on 3-axis views (a 2D grid's with a trailing axis of 1;
+    dim the grid's): p = p_cell in fluid cells, 0 elsewhere; per axis a in order the rise
+    max(0, max(lo, hi) - p), lo / hi the low / high neighbour's p where fluid, else 2 p - the
+    other neighbour's where that one is fluid, else -inf; out = p + 0.5 sqrt(sum of the rises'
+    squares, added in axis order from 0) where fluid (and phi >= phi_min when use_phi), p
+    elsewhere. The NumPy formula's operations in its order, so bit for bit its value."""
+    n0, n1, n2 = p_cell.shape
+    for i in range(n0):
+        for j in range(n1):
+            for k in range(n2):
+                if not fluid[i, j, k]:
+                    out[i, j, k] = 0.0
+                    continue
+                p = p_cell[i, j, k]
+                rise_sq = 0.0
+                for a in range(dim):
+                    di = 1 if a == 0 else 0
+                    dj = 1 if a == 1 else 0
+                    dk = 1 if a == 2 else 0
+                    il, jl, kl = i - di, j - dj, k - dk
+                    ih, jh, kh = i + di, j + dj, k + dk
+                    f_lo = il >= 0 and jl >= 0 and kl >= 0 and fluid[il, jl, kl]
+                    f_hi = ih < n0 and jh < n1 and kh < n2 and fluid[ih, jh, kh]
+                    p_lo = p_cell[il, jl, kl] if f_lo else 0.0
+                    p_hi = p_cell[ih, jh, kh] if f_hi else 0.0
+                    lo = p_lo if f_lo else (2.0 * p - p_hi if f_hi else -np.inf)
+                    hi = p_hi if f_hi else (2.0 * p - p_lo if f_lo else -np.inf)
+                    rise = max(max(lo, hi) - p, 0.0)
+                    rise_sq = rise_sq + rise * rise
+                keep = (phi[i, j, k] >= phi_min) if use_phi else True
+                out[i, j, k] = p + 0.5 * np.sqrt(rise_sq) if keep else p
