@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from sandflow.solver.friction import edge_pressure, project_traceless_box
+from sandflow.solver.friction import FrictionProblem, edge_pressure, project_traceless_box
 from sandflow.solver.grid import Grid, SolidMask
 
 
@@ -420,3 +420,20 @@ def test_coupled_step_bound_on_the_loaded_unknowns_holds_and_is_tighter(d, yield
             lam = np.linalg.norm(w) / np.linalg.norm(v)
             v = w / np.linalg.norm(w)
         assert 0.5 * bound < lam <= bound, (lam, bound)
+
+
+def test_compiled_div_and_its_adjoint_give_the_numpy_operators_values():
+    """``div`` and ``div_adjoint`` (the friction product's two compiled passes) equal the NumPy
+    operators ``stress_div`` / ``stress_div_adjoint`` (``div_reference``,
+    ``div_adjoint_reference``) exactly, box and cone layouts, 2D and 3D, with solid cells and
+    grids one cell thick."""
+    from sandflow.solver.friction_cone import ConeFrictionProblem
+    rng = np.random.default_rng(5)
+    for shape in ((9, 7), (7, 6, 5), (1, 5), (4, 1, 3)):
+        mask = SolidMask(Grid(shape, 0.1), rng.random(shape) < 0.25)
+        for problem in (FrictionProblem(mask), ConeFrictionProblem(mask)):
+            v = rng.standard_normal(problem.packing.size)
+            for want, got in zip(problem.div_reference(v), problem.div(v)):
+                assert np.array_equal(want, got)
+            faces = [rng.standard_normal(mask.grid.face_shape(a)) for a in range(mask.grid.dim)]
+            assert np.array_equal(problem.div_adjoint_reference(faces), problem.div_adjoint(faces))

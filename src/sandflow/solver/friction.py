@@ -31,7 +31,8 @@ import scipy.sparse as sp
 from .config import YieldSet
 from .grid import SolidMask, pad_axis, take
 from .operator_kernels import (csr_normal_apply, csr_transpose_apply, edge_pressure_pair,
-                               face_classes, friction_apply_2d, friction_apply_3d)
+                               face_classes, friction_apply_2d, friction_apply_3d,
+                               stress_div_adjoint_into, stress_div_faces)
 from .operators import stress_div, stress_div_adjoint
 from .packing import Packing
 from .qp import BoxProjector, QPResult, apgd
@@ -281,12 +282,27 @@ class FrictionProblem:
         return s_diag, parts[1:]
 
     def div(self, vec) -> list[np.ndarray]:
-        return stress_div(self.mask, *self.stresses(vec))
+        """D2 B vec on the faces (0 on closed ones): ``operators.stress_div`` of
+        ``stresses(vec)``, by the compiled pass of the product (``operator_kernels.
+        stress_div_faces``; the same values, up to the sign of zeros)."""
+        return self.box_div(vec)
+
+    def box_div(self, box_vec) -> list[np.ndarray]:
+        """D2 B of a vector in this (the box) layout, compiled (``div``)."""
+        return stress_div_faces(self.packing.unpack(np.ascontiguousarray(box_vec,
+                                                                          dtype=np.float64)),
+                                self._kernel_args)
 
     def div_adjoint(self, faces) -> np.ndarray:
-        diag, off = stress_div_adjoint(self.mask, faces)
-        u = np.tensordot(self.diag_basis.T, diag, axes=(1, 0))
-        return self.packing.pack([u, *off])
+        """(D2 B)^T of a face field, packed: ``operators.stress_div_adjoint`` of the faces
+        (masked to the open ones) with B^T on the diagonal part, by the compiled pass of the
+        product (``operator_kernels.stress_div_adjoint_into``; the same values, up to the sign
+        of zeros)."""
+        out = np.empty(self.packing.size)
+        masked = [np.where(o, np.asarray(f, dtype=np.float64), 0.0)
+                  for o, f in zip(self.mask.open_face, faces)]
+        stress_div_adjoint_into(masked, self.packing.unpack(out))
+        return out
 
     def face_rows(self, axis: int, idx: np.ndarray):
         """Rows of D2 B for the faces ``idx`` (flat indices into the faces normal to ``axis``):
@@ -362,7 +378,18 @@ class FrictionProblem:
 
     def apply_A_reference(self, vec):
         """A2 vec composed from the NumPy operators (the definition; used by the tests)."""
-        return self.div_adjoint(self.div(vec))
+        return self.div_adjoint_reference(self.div_reference(vec))
+
+    def div_reference(self, vec) -> list[np.ndarray]:
+        """``div`` by the NumPy operator (``operators.stress_div``; the tests' reference)."""
+        return stress_div(self.mask, *self.stresses(vec))
+
+    def div_adjoint_reference(self, faces) -> np.ndarray:
+        """``div_adjoint`` by the NumPy operator (``operators.stress_div_adjoint``; the tests'
+        reference)."""
+        diag, off = stress_div_adjoint(self.mask, faces)
+        u = np.tensordot(self.diag_basis.T, diag, axes=(1, 0))
+        return self.packing.pack([u, *off])
 
     def bounds(self, alpha, p_cell, p_wall, phi=None, wall_mu=None):
         """Per-unknown bound m >= 0 (|s| <= m), packed like the unknowns: alpha p on cells and

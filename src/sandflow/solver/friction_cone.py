@@ -205,8 +205,14 @@ class ConeFrictionProblem(FrictionProblem):
         """(s_diag (d, *cells), s_off edge arrays) of the stresses v describes (box layout)."""
         return self.box.stresses(self.to_box(vec))
 
+    def div(self, vec) -> list[np.ndarray]:
+        return self.box.box_div(self.to_box(vec))
+
     def div_adjoint(self, faces) -> np.ndarray:
         return self.from_box(self.box.div_adjoint(faces))
+
+    def div_adjoint_reference(self, faces) -> np.ndarray:
+        return self.from_box(self.box.div_adjoint_reference(faces))
 
     def face_rows(self, axis: int, idx: np.ndarray):
         """Rows of D2_cone for the faces ``idx`` (flat indices into the faces normal to

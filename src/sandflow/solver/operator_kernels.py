@@ -250,6 +250,34 @@ def _friction_faces_2d(u, t, c0, c1, f0, f1):
                 f1[i, j] = v
 
 
+def stress_div_faces(parts, classes) -> list[np.ndarray]:
+    """D2 B v on the faces, 0 on closed ones (``operators.stress_div`` of the stresses v
+    describes, with the same operations in the same order: pass 1 of the friction product),
+    from v's unpacked parts in the box layout (``FrictionProblem.packing``: the diagonal
+    unknowns (k, *cells), then the edge arrays) and the face classes (``face_classes``)."""
+    diag = parts[0]
+    faces = [np.empty(c.shape) for c in classes]
+    if len(classes) == 2:
+        _friction_faces_2d(diag[0], parts[1], classes[0], classes[1], *faces)
+    else:
+        _friction_faces_3d(diag[0], diag[1], diag[2], parts[1], parts[2], parts[3], *classes,
+                           *faces)
+    return faces
+
+
+def stress_div_adjoint_into(masked_faces, parts) -> None:
+    """(D2 B)^T of a face field already 0 on the closed faces (``operators.
+    stress_div_adjoint`` followed by B^T on the diagonal part, the same operations in the same
+    order: pass 2 of the friction product), written into ``parts``, the unpacked views of the
+    box layout (``FrictionProblem.packing``)."""
+    diag = parts[0]
+    if len(masked_faces) == 2:
+        _friction_adjoint_2d(*masked_faces, diag[0], parts[1])
+    else:
+        _friction_adjoint_3d(*masked_faces, diag[0], diag[1], diag[2], parts[1], parts[2],
+                             parts[3])
+
+
 @nb.njit(cache=True, parallel=_PARALLEL)
 def _friction_adjoint_2d(f0, f1, ou, ot):
     nx, ny = ou.shape
