@@ -22,7 +22,10 @@ iterations to 1e-3 and 320 to 1e-4 from the same start): after 10 / 50 / 100 / 3
 the flux error is, for r = 0.1: 4.5e-2 / 2.7e-2 / 1.7e-2 / 7.2e-3; r = 1: 1.8e-2 / 5.6e-3 /
 3.8e-3 / 1.9e-3; r = 10: 4.7e-3 / 1.5e-3 / 9.2e-4 / 3.8e-4 (1e-3 first at 87); r = 100: 4.2e-3 /
 3.2e-3 / 2.4e-3 / 8.6e-4 (1e-3 at 268). Every r first moves away from the warm start and none
-reaches 1e-4 in 300 iterations, each of which costs a face solve: ADMM is no candidate here.
+reaches 1e-4 in 300 iterations, each of which costs a face solve. On the column of 20 cells
+(55,709 faces, 85,448 unknowns; FISTA: 80 iterations to 1e-3, 1,280 to 1e-4) r = 3 / 10 give
+1.9e-2 / 9.4e-3 after 10 iterations, 2.2e-3 / 9.5e-4 after 200, r = 10 first below 1e-3 at 191
+(87 at 10 cells): the count grows with the grid too. ADMM is no candidate here.
 """
 from __future__ import annotations
 
