@@ -86,3 +86,21 @@ def test_wall_faces_classified():
     assert mask.wall_minus[0][0].all() and mask.wall_plus[0][-1].all()
     assert mask.wall_plus[0][2, 1] and mask.wall_minus[0][3, 1]
     assert not mask.fluid_face[0][2, 1] and mask.fluid_face[0][1, 1]
+
+
+def test_compiled_pressure_gradient_and_its_adjoint_give_the_numpy_operators_values():
+    """``PressureProblem.grad`` / ``grad_adjoint`` (compiled, one axis at a time) equal the NumPy
+    operators (``grad_reference``, ``grad_adjoint_reference``) exactly: 2D and 3D, with and
+    without wall unknowns, solid cells, grids one cell thick along any axis."""
+    from sandflow.solver.grid import Grid, SolidMask
+    rng = np.random.default_rng(7)
+    for shape in ((9, 7), (7, 6, 5), (1, 5), (4, 1, 3), (3, 4, 1)):
+        mask = SolidMask(Grid(shape, 0.1), rng.random(shape) < 0.25)
+        for walls in (True, False):
+            problem = PressureProblem(mask, walls=walls)
+            v = rng.standard_normal(problem.packing.size)
+            for want, got in zip(problem.grad_reference(v), problem.grad(v)):
+                assert np.array_equal(want, got)
+            faces = [rng.standard_normal(mask.grid.face_shape(a)) for a in range(mask.grid.dim)]
+            assert np.array_equal(problem.grad_adjoint_reference(faces),
+                                  problem.grad_adjoint(faces))

@@ -817,3 +817,54 @@ def surface_load_kernel(p_cell, fluid, phi, phi_min, use_phi, dim, out):
                     rise_sq = rise_sq + rise * rise
                 keep = (phi[i, j, k] >= phi_min) if use_phi else True
                 out[i, j, k] = p + 0.5 * np.sqrt(rise_sq) if keep else p
+
+
+# --------------------------------------------------------------------------------------------
+# D1 and D1^T one axis at a time (``PressureProblem.grad`` / ``grad_adjoint``), on views with the
+# axis first: cells (n, B, C), faces (n + 1, B, C); face f lies between cells f - 1 and f.
+# --------------------------------------------------------------------------------------------
+
+@nb.njit(cache=True)
+def pressure_grad_axis(p, w, c, walls, out):
+    """``operators.grad`` along one axis: out = (r - l) on interior faces (class 1), plus, with
+    walls, (w - l) on wall_plus (2) and (r - w) on wall_minus (3) faces, each added as the NumPy
+    formula adds them (0 elsewhere); l, r the cell pressures below and above (0 outside)."""
+    n, nb_, nc = p.shape
+    for f in range(n + 1):
+        for b in range(nb_):
+            for k in range(nc):
+                cl = c[f, b, k]
+                left = p[f - 1, b, k] if f > 0 else 0.0
+                right = p[f, b, k] if f < n else 0.0
+                v = (right - left) if cl == 1 else 0.0
+                if walls:
+                    v = v + ((w[f, b, k] - left) if cl == 2 else 0.0)
+                    v = v + ((right - w[f, b, k]) if cl == 3 else 0.0)
+                out[f, b, k] = v
+
+
+@nb.njit(cache=True)
+def pressure_grad_adjoint_axis(g, c, walls, cell, wall):
+    """``operators.grad_adjoint``'s share of one axis: cell += g_low fr - g_high fl, with fr =
+    [interior or wall_minus], fl = [interior or wall_plus] (both [interior] without walls) as
+    0 / 1 factors; with walls, wall = g [wall_plus] - g [wall_minus]."""
+    n, nb_, nc = cell.shape
+    for i in range(n):
+        for b in range(nb_):
+            for k in range(nc):
+                lo = c[i, b, k]
+                hi = c[i + 1, b, k]
+                if walls:
+                    fr = 1.0 if (lo == 1 or lo == 3) else 0.0
+                    fl = 1.0 if (hi == 1 or hi == 2) else 0.0
+                else:
+                    fr = 1.0 if lo == 1 else 0.0
+                    fl = 1.0 if hi == 1 else 0.0
+                cell[i, b, k] = cell[i, b, k] + (g[i, b, k] * fr - g[i + 1, b, k] * fl)
+    if walls:
+        for f in range(n + 1):
+            for b in range(nb_):
+                for k in range(nc):
+                    cl = c[f, b, k]
+                    gv = g[f, b, k]
+                    wall[f, b, k] = gv * (1.0 if cl == 2 else 0.0) - gv * (1.0 if cl == 3 else 0.0)

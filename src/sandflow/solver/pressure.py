@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from .grid import SolidMask
-from .operator_kernels import face_classes, pressure_apply_2d, pressure_apply_3d
+from .operator_kernels import (face_classes, pressure_apply_2d, pressure_apply_3d,
+                               pressure_grad_adjoint_axis, pressure_grad_axis)
 from .operators import grad, grad_adjoint
 from .packing import Packing
 from .qp import QPResult, mprgp
@@ -64,10 +65,43 @@ class PressureProblem:
         return (parts[0], parts[1:]) if self.walls else (parts[0], None)
 
     def grad(self, vec) -> list[np.ndarray]:
+        """D1 vec on the faces: ``operators.grad``, by compiled loops in 2D and 3D
+        (``operator_kernels.pressure_grad_axis``; the same values, up to the sign of zeros)."""
+        if self._kernel is None:
+            return self.grad_reference(vec)
+        cell, wall = self.unpack(np.ascontiguousarray(vec, dtype=np.float64))
+        classes = self._kernel_args[:-1]
+        out = []
+        for a in range(self.mask.grid.dim):
+            g = np.empty(self.mask.grid.face_shape(a))
+            pressure_grad_axis(_axis_first(cell, a), _axis_first(wall[a] if self.walls else g, a),
+                               _axis_first(classes[a], a), self.walls, _axis_first(g, a))
+            out.append(g)
+        return out
+
+    def grad_adjoint(self, faces) -> np.ndarray:
+        """D1^T of a face field, packed: ``operators.grad_adjoint``, by compiled loops in 2D and
+        3D (``operator_kernels.pressure_grad_adjoint_axis``; the same values, up to the sign of
+        zeros)."""
+        if self._kernel is None:
+            return self.grad_adjoint_reference(faces)
+        out = np.zeros(self.packing.size)
+        parts = self.packing.unpack(out)
+        classes = self._kernel_args[:-1]
+        for a in range(self.mask.grid.dim):
+            g = np.ascontiguousarray(faces[a], dtype=np.float64)
+            wall = parts[1 + a] if self.walls else g
+            pressure_grad_adjoint_axis(_axis_first(g, a), _axis_first(classes[a], a), self.walls,
+                                       _axis_first(parts[0], a), _axis_first(wall, a))
+        return out
+
+    def grad_reference(self, vec) -> list[np.ndarray]:
+        """``grad`` by the NumPy operator (``operators.grad``; the tests' reference)."""
         cell, wall = self.unpack(vec)
         return grad(self.mask, cell, wall, walls=self.walls)
 
-    def grad_adjoint(self, faces) -> np.ndarray:
+    def grad_adjoint_reference(self, faces) -> np.ndarray:
+        """``grad_adjoint`` by the NumPy operator (``operators.grad_adjoint``)."""
         out = grad_adjoint(self.mask, faces, walls=self.walls)
         return self.packing.pack([out[0], *out[1]]) if self.walls else out.ravel()
 
@@ -106,7 +140,7 @@ class PressureProblem:
 
     def apply_A_reference(self, vec: np.ndarray) -> np.ndarray:
         """A1 vec composed from the NumPy operators (the definition; used by the tests)."""
-        return self.grad_adjoint(self.grad(vec))
+        return self.grad_adjoint_reference(self.grad_reference(vec))
 
     def _full(self, x_variable) -> np.ndarray:
         x = np.zeros(self.packing.size)
@@ -174,3 +208,9 @@ class PressureProblem:
         if coupled is not None:
             gp = [g + e for g, e in zip(gp, coupled.faces(gp))]
         return res, [qk - g for qk, g in zip(q_known, gp)]
+
+
+def _axis_first(arr: np.ndarray, axis: int) -> np.ndarray:
+    """A view of a grid array with ``axis`` first and 3 axes (a 2D one gets a trailing 1)."""
+    view = np.moveaxis(arr, axis, 0)
+    return view[:, :, None] if view.ndim == 2 else view
