@@ -468,19 +468,10 @@ def csr_transpose_apply(indptr, indices, data, y, n_cols):
 
 
 @nb.njit(cache=True)
-def pressure_apply_flat(vec, shape, c0, c1, c2, walls):
-    """``pressure_apply_2d`` / ``_3d`` with the face classes flattened (1D, C order) and the grid
-    shape as a tuple of 3 (nz = 0 for 2D), so that one compiled solver (``qp_kernels.
-    mprgp_pressure``) serves both dimensions."""
-    out = np.empty_like(vec)
-    pressure_apply_flat_into(vec, out, shape, c0, c1, c2, walls)
-    return out
-
-
-@nb.njit(cache=True)
 def pressure_apply_flat_into(vec, out, shape, c0, c1, c2, walls):
-    """``pressure_apply_flat`` into ``out`` (vec's size, not vec): no allocation, which for the
-    solver's repeated products saves the page faults of a fresh large array per call."""
+    """``pressure_apply_2d`` / ``_3d`` into ``out`` (vec's size, not vec) with the face classes
+    flattened (1D, C order) and the grid shape as a tuple of 3 (nz = 0 for 2D), so that one
+    compiled solver (``qp_kernels.mprgp_pressure``) serves both dimensions; no allocation."""
     nx, ny, nz = shape
     if nz == 0:
         pressure_apply_2d_into(vec, out, c0.reshape((nx + 1, ny)), c1.reshape((nx, ny + 1)),

@@ -521,8 +521,9 @@ def _copy_into(src, dst):
 @nb.njit(cache=True)
 def mprgp_pressure(shape, c0, c1, c2, walls, coupled, cp, var, n_full, b, lo, hi, x0, tol, rtol,
                    max_iter, abar):
-    """``qp.mprgp`` for A = A1 (``operator_kernels.pressure_apply_flat``: grid shape, flattened face
-    classes, walls; plus the bodies' coupling term when ``coupled``, see ``_apply_compact``)
+    """``qp.mprgp`` for A = A1 (``operator_kernels.pressure_apply_flat_into``: grid shape,
+    flattened face classes, walls; plus the bodies' coupling term when ``coupled``, see
+    ``_apply_compact``)
     restricted to the entries ``var`` (the others are fixed at 0 and left out;
     b, lo, hi, x0 are given on var), as one compiled loop: the same steps, stopping rule and
     drift control as ``qp.mprgp`` with expansion step abar on the same restricted problem. Its
