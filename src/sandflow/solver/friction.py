@@ -96,7 +96,7 @@ def _three_axes(arr: np.ndarray, order) -> np.ndarray:
     """A view of a grid array with 3 axes in ``order`` (a 2D one gets a trailing axis of 1)."""
     if arr.ndim == 2:
         return arr[:, :, None]
-    return np.moveaxis(arr, order, (0, 1, 2))
+    return arr.transpose(order)
 
 
 def stress_div_matrix(mask: SolidMask, diag_basis: np.ndarray, packing: Packing) -> sp.csc_matrix:

@@ -212,5 +212,11 @@ class PressureProblem:
 
 def _axis_first(arr: np.ndarray, axis: int) -> np.ndarray:
     """A view of a grid array with ``axis`` first and 3 axes (a 2D one gets a trailing 1)."""
-    view = np.moveaxis(arr, axis, 0)
-    return view[:, :, None] if view.ndim == 2 else view
+    if arr.ndim == 2:
+        return (arr if axis == 0 else arr.T)[:, :, None]
+    return arr.transpose(_AXIS_FIRST[axis])
+
+
+_AXIS_FIRST = ((0, 1, 2), (1, 0, 2), (2, 0, 1))
+"""Per axis, the transpose that puts it first and keeps the others in order (``np.moveaxis``'s,
+without its overhead)."""
