@@ -189,3 +189,24 @@ def test_compiled_particle_kernels_give_the_numpy_formulas_bit_for_bit():
         push_out(grid, [], pos, v)
         assert np.array_equal(pos, want_x) and np.array_equal(v, want_v)
         assert (low.any() and high.any())
+
+
+def test_compiled_face_displacement_gives_the_numpy_formula_bit_for_bit():
+    """The face displacement q / phi_donor of ``face_displacement``, compiled per axis, equals
+    the NumPy formula exactly (2D and 3D, flux of both signs, empty donors)."""
+    from sandflow.solver.density_correction import donor_displacement
+    from sandflow.solver.grid import axis_first, pad_axis, take
+    rng = np.random.default_rng(4)
+    for shape in ((9, 7), (7, 6, 5), (1, 5), (4, 1, 3)):
+        grid = Grid(shape, 0.1)
+        phi = rng.random(shape) * (rng.random(shape) < 0.8)
+        for a in range(grid.dim):
+            q = rng.standard_normal(grid.face_shape(a))
+            padded = pad_axis(phi, a)
+            left, right = take(padded, a, None, -1), take(padded, a, 1, None)
+            donor = np.where(q > 0, left, right)
+            want = np.where(donor > 1e-6, q / np.maximum(donor, 1e-6), 0.0)
+            got = np.empty(grid.face_shape(a))
+            donor_displacement(axis_first(phi, a), axis_first(q, a), axis_first(got, a))
+            assert np.array_equal(want, got)
+            assert (want == 0).any() and (want != 0).any()

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .grid import SolidMask, pad_axis, take
+from .grid import SolidMask, axis_first, pad_axis, take
 from .pressure import PressureProblem
 from .transfer import gather_face_vector
 
@@ -47,11 +47,12 @@ class DensityCorrection:
                                            for a in range(self.mask.grid.dim)],
                                     y0, tol=tol, rtol=rtol, max_iter=max_iter)
         disp = []
+        phi = np.asarray(phi, dtype=np.float64)
         for a in range(self.mask.grid.dim):
-            padded = pad_axis(phi, a)
-            left, right = take(padded, a, None, -1), take(padded, a, 1, None)
-            donor = np.where(q[a] > 0, left, right)
-            disp.append(np.where(donor > 1e-6, q[a] / np.maximum(donor, 1e-6), 0.0))
+            d = np.empty(self.mask.grid.face_shape(a))
+            q_a = np.asarray(q[a], dtype=np.float64)
+            donor_displacement(axis_first(phi, a), axis_first(q_a, a), axis_first(d, a))
+            disp.append(d)
         return res, disp
 
     def moving(self, pos, face_disp) -> np.ndarray:
@@ -76,6 +77,23 @@ class DensityCorrection:
         dx = gather_face_vector(grid, pos, face_disp)
         clamp_to_metres(dx, float(max_cells), float(grid.cell_size))
         return dx
+
+
+@nb.njit(cache=True)
+def donor_displacement(phi, q, out):
+    """Per face along one axis (views with it first, ``grid.axis_first``): the displacement
+    q / phi_donor [cells], phi_donor the volume fraction of the cell the flux leaves (below
+    when q > 0, above otherwise; 0 outside the grid), 0 where phi_donor <= 1e-6 (q divided by
+    max(phi_donor, 1e-6) as the NumPy formula did, so bit for bit its value)."""
+    n, nb_, nc = phi.shape
+    for f in range(n + 1):
+        for b in range(nb_):
+            for k in range(nc):
+                left = phi[f - 1, b, k] if f > 0 else 0.0
+                right = phi[f, b, k] if f < n else 0.0
+                qv = q[f, b, k]
+                donor = left if qv > 0 else right
+                out[f, b, k] = qv / max(donor, 1e-6) if donor > 1e-6 else 0.0
 
 
 @nb.njit(cache=True)

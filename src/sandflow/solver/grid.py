@@ -33,6 +33,19 @@ def pad_axis(arr: np.ndarray, axis: int, before: int = 1, after: int = 1, value=
     return out
 
 
+def axis_first(arr: np.ndarray, axis: int) -> np.ndarray:
+    """A view of a 2D or 3D grid array with ``axis`` first, the others in order, and 3 axes (a
+    2D one gets a trailing axis of 1): the layout the compiled one-axis loops take."""
+    if arr.ndim == 2:
+        return (arr if axis == 0 else arr.T)[:, :, None]
+    return arr.transpose(_AXIS_FIRST[axis])
+
+
+_AXIS_FIRST = ((0, 1, 2), (1, 0, 2), (2, 0, 1))
+"""Per axis, the transpose that puts it first and keeps the others in order (``np.moveaxis``'s,
+without its overhead)."""
+
+
 def take(arr: np.ndarray, axis: int, start: int | None, stop: int | None) -> np.ndarray:
     """``arr[..., start:stop, ...]`` along ``axis`` (a view)."""
     index = [slice(None)] * arr.ndim

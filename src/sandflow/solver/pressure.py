@@ -18,6 +18,7 @@ import numpy as np
 from .grid import SolidMask
 from .operator_kernels import (face_classes, pressure_apply_2d, pressure_apply_3d,
                                pressure_grad_adjoint_axis, pressure_grad_axis)
+from .grid import axis_first
 from .operators import grad, grad_adjoint
 from .packing import Packing
 from .qp import QPResult, mprgp
@@ -74,8 +75,8 @@ class PressureProblem:
         out = []
         for a in range(self.mask.grid.dim):
             g = np.empty(self.mask.grid.face_shape(a))
-            pressure_grad_axis(_axis_first(cell, a), _axis_first(wall[a] if self.walls else g, a),
-                               _axis_first(classes[a], a), self.walls, _axis_first(g, a))
+            pressure_grad_axis(axis_first(cell, a), axis_first(wall[a] if self.walls else g, a),
+                               axis_first(classes[a], a), self.walls, axis_first(g, a))
             out.append(g)
         return out
 
@@ -91,8 +92,8 @@ class PressureProblem:
         for a in range(self.mask.grid.dim):
             g = np.ascontiguousarray(faces[a], dtype=np.float64)
             wall = parts[1 + a] if self.walls else g
-            pressure_grad_adjoint_axis(_axis_first(g, a), _axis_first(classes[a], a), self.walls,
-                                       _axis_first(parts[0], a), _axis_first(wall, a))
+            pressure_grad_adjoint_axis(axis_first(g, a), axis_first(classes[a], a), self.walls,
+                                       axis_first(parts[0], a), axis_first(wall, a))
         return out
 
     def grad_reference(self, vec) -> list[np.ndarray]:
@@ -208,15 +209,3 @@ class PressureProblem:
         if coupled is not None:
             gp = [g + e for g, e in zip(gp, coupled.faces(gp))]
         return res, [qk - g for qk, g in zip(q_known, gp)]
-
-
-def _axis_first(arr: np.ndarray, axis: int) -> np.ndarray:
-    """A view of a grid array with ``axis`` first and 3 axes (a 2D one gets a trailing 1)."""
-    if arr.ndim == 2:
-        return (arr if axis == 0 else arr.T)[:, :, None]
-    return arr.transpose(_AXIS_FIRST[axis])
-
-
-_AXIS_FIRST = ((0, 1, 2), (1, 0, 2), (2, 0, 1))
-"""Per axis, the transpose that puts it first and keeps the others in order (``np.moveaxis``'s,
-without its overhead)."""
