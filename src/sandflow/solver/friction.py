@@ -29,7 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .config import YieldSet
-from .grid import SolidMask, pad_axis, take
+from .grid import SolidMask, axes_view, pad_axis, take
 from .operator_kernels import (csr_normal_apply, csr_transpose_apply, edge_pressure_pair,
                                face_classes, friction_apply_2d, friction_apply_3d,
                                stress_div_adjoint_into, stress_div_faces)
@@ -83,20 +83,13 @@ def edge_pressure(mask: SolidMask, p_cell: np.ndarray, p_wall: list[np.ndarray])
     wall = [mask.wall_face[a].astype(np.float64) for a in range(grid.dim)]
     out = []
     for i, j in grid.edge_pairs:
-        order = (i, j, 3 - i - j) if grid.dim == 3 else (0, 1, 2)
+        order = (i, j, 3 - i - j)
         res = np.empty(grid.edge_shape(i, j))
-        edge_pressure_pair(*(_three_axes(v, order) for v in (
+        edge_pressure_pair(*(axes_view(v, order) for v in (
             np.asarray(p_cell, dtype=np.float64), fluid, np.asarray(p_wall[i], dtype=np.float64),
             np.asarray(p_wall[j], dtype=np.float64), wall[i], wall[j], res)))
         out.append(res)
     return out
-
-
-def _three_axes(arr: np.ndarray, order) -> np.ndarray:
-    """A view of a grid array with 3 axes in ``order`` (a 2D one gets a trailing axis of 1)."""
-    if arr.ndim == 2:
-        return arr[:, :, None]
-    return arr.transpose(order)
 
 
 def stress_div_matrix(mask: SolidMask, diag_basis: np.ndarray, packing: Packing) -> sp.csc_matrix:

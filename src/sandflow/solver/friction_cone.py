@@ -44,6 +44,7 @@ Hydrostatics are unchanged: the pressure QP does not see it.
 """
 from __future__ import annotations
 
+import functools
 from functools import cached_property
 
 import numpy as np
@@ -51,7 +52,7 @@ import scipy.sparse as sp
 
 from .config import YieldSet
 from .friction import FrictionProblem, edge_pressure
-from .grid import SolidMask, pad_axis, take
+from .grid import SolidMask, axes_view, pad_axis, take
 from .operator_kernels import box_to_cone, cone_to_box, surface_load_kernel
 from .packing import Packing
 from .qp_kernels import ball_gradient_step, ball_residual, cone_apply_flat, project_balls_into
@@ -69,13 +70,14 @@ def surface_load(mask: SolidMask, p_cell: np.ndarray, phi: np.ndarray | None) ->
     standing for 2 p - p_opposite (unit differences: p in any units, the result in the same),
     in cells with phi >= SURFACE_LOAD_PHI
     (all fluid cells when phi is None); p elsewhere. See the module docstring."""
-    fluid = mask.fluid_cell
     out = np.empty(mask.grid.shape)
-    phi_arr = fluid if phi is None else np.asarray(phi, dtype=np.float64)
-    three = (lambda a: a[:, :, None]) if mask.grid.dim == 2 else (lambda a: a)
-    surface_load_kernel(three(np.asarray(p_cell, dtype=np.float64)), three(fluid),
-                        three(np.asarray(phi_arr, dtype=np.float64)), SURFACE_LOAD_PHI,
-                        phi is not None, mask.grid.dim, three(out))
+    p = np.asarray(p_cell, dtype=np.float64)
+    use_phi = phi is not None
+    # without phi the kernel reads no phi: p stands in for it
+    phi = np.asarray(phi, dtype=np.float64) if use_phi else p
+    view = functools.partial(axes_view, order=(0, 1, 2))
+    surface_load_kernel(view(p), view(mask.fluid_cell), view(phi), SURFACE_LOAD_PHI, use_phi,
+                        mask.grid.dim, view(out))
     return out
 
 

@@ -33,12 +33,18 @@ def pad_axis(arr: np.ndarray, axis: int, before: int = 1, after: int = 1, value=
     return out
 
 
-def axis_first(arr: np.ndarray, axis: int) -> np.ndarray:
-    """A view of a 2D or 3D grid array with ``axis`` first, the others in order, and 3 axes (a
-    2D one gets a trailing axis of 1): the layout the compiled one-axis loops take."""
+def axes_view(arr: np.ndarray, order) -> np.ndarray:
+    """A view of a 2D or 3D grid array with 3 axes, arr's axes in ``order`` (a permutation of
+    (0, 1, 2); a 2D array takes the order of its two axes from it and gets a trailing axis of
+    1): the layout the compiled loops over chosen axes take."""
     if arr.ndim == 2:
-        return (arr if axis == 0 else arr.T)[:, :, None]
-    return arr.transpose(_AXIS_FIRST[axis])
+        return (arr.T if order.index(1) < order.index(0) else arr)[:, :, None]
+    return arr.transpose(order)
+
+
+def axis_first(arr: np.ndarray, axis: int) -> np.ndarray:
+    """``axes_view`` with ``axis`` first and the others in order."""
+    return axes_view(arr, _AXIS_FIRST[axis])
 
 
 _AXIS_FIRST = ((0, 1, 2), (1, 0, 2), (2, 0, 1))

@@ -514,6 +514,7 @@ def _gradient(x, g, var, full, afull, shape, c0, c1, c2, walls, coupled, cp, b):
 
 @nb.njit(cache=True)
 def _copy_into(src, dst):
+    """dst = src entrywise, in place (a plain loop: Numba's slice assignment cost more)."""
     for i in range(src.size):
         dst[i] = src[i]
 
