@@ -44,11 +44,11 @@ def capture_pressure_problems(dim: int, steps: int):
     calls = []
     original = pressure_module.PressureProblem.solve
 
-    def recording(self, phi, q_known, x0, *, tol, rtol=0.0, max_iter, coupled=None):
+    def recording(self, phi, q_known, x0, *, tol, rtol=0.0, max_iter, coupled=None, **kw):
         calls.append((self, dict(phi=phi, q_known=q_known, x0=np.array(x0), tol=tol,
                                  max_iter=max_iter, rtol=rtol)))
         return original(self, phi, q_known, x0, tol=tol, rtol=rtol, max_iter=max_iter,
-                        coupled=coupled)
+                        coupled=coupled, **kw)
 
     pressure_module.PressureProblem.solve = recording
     try:

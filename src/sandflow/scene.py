@@ -20,7 +20,8 @@ from .solver.colliders import BoxCollider, MovingCollider
 from .solver.emitters import BoxRegion, Emitter, ShapeRegion, SphereRegion
 from .solver.kinematics import orientation_columns
 from .solver.calibration import CalibrationRangeError
-from .solver.config import FLIP_BLENDS, FlipBlend, Material, SolverSettings, YieldSet
+from .solver.config import (FLIP_BLENDS, PRESSURE_SOLVERS, FlipBlend, Material, PressureSolver,
+                            SolverSettings, YieldSet)
 
 SCHEMA_VERSION = 1
 MAX_CELLS = 50_000_000
@@ -231,10 +232,10 @@ def _array(data, name):
     return items
 
 
-CHOICES = {"flip_blend": FLIP_BLENDS}
+CHOICES = {"flip_blend": FLIP_BLENDS, "pressure_solver": PRESSURE_SOLVERS}
 """The allowed values of the string-valued [solver] keys."""
 
-ENUMS = {"flip_blend": FlipBlend}
+ENUMS = {"flip_blend": FlipBlend, "pressure_solver": PressureSolver}
 """The closed set (``enum.StrEnum``) each string-valued [solver] key is parsed into."""
 
 

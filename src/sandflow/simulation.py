@@ -297,7 +297,7 @@ def effective_record(scene: Scene) -> dict:
 
 _MISSING = object()
 
-ADDED_LATER = {("solver", "friction_flux_stop"): 0.0}
+ADDED_LATER = {("solver", "friction_flux_stop"): 0.0, ("solver", "pressure_solver"): "mprgp"}
 """Keys of the effective record added after run folders were written, with the value that does
 what those runs did: a run recorded without one resumes when the scene has that value."""
 

@@ -295,10 +295,18 @@ def test_a_run_recorded_before_a_setting_existed_resumes_only_with_its_old_value
     """A key added to the settings later (``simulation.ADDED_LATER``) that the run's record
     lacks counts as the value that does what the run did; any other value is a difference."""
     from sandflow.simulation import ADDED_LATER, scene_difference, with_added_keys
-    (table, key), old = next(iter(ADDED_LATER.items()))
-    recorded = {table: {"cfl": 0.5}}
-    assert scene_difference(with_added_keys(recorded), {table: {"cfl": 0.5, key: old}}) is None
-    diff = scene_difference(with_added_keys(recorded), {table: {"cfl": 0.5, key: 0.05}})
-    assert diff == f"{table}.{key}: {old} in the run, 0.05 now"
-    assert recorded == {table: {"cfl": 0.5}}           # the record itself is left as it was
+    assert len(ADDED_LATER) >= 2
+    recorded = {"solver": {"cfl": 0.5}}
+    now = {"solver": {"cfl": 0.5}}
+    for (table, key), old in ADDED_LATER.items():
+        assert table == "solver"
+        now[table][key] = old
+    assert scene_difference(with_added_keys(recorded), now) is None
+    for (table, key), old in ADDED_LATER.items():
+        other = 0.05 if isinstance(old, float) else "other"
+        changed = {table: {**now[table], key: other}}
+        diff = scene_difference(with_added_keys(recorded), changed)
+        shown = f'"{other}"' if isinstance(other, str) else other
+        assert diff.startswith(f"{table}.{key}: ") and diff.endswith(f"in the run, {shown} now"), diff
+    assert recorded == {"solver": {"cfl": 0.5}}        # the record itself is left as it was
     assert with_added_keys(None) is None

@@ -64,11 +64,13 @@ def test_3d_collapse_conserves_mass_and_bounds_phi():
     assert np.quantile(state.x[:, 0], 0.99) > 0.09 and np.quantile(state.x[:, 1], 0.99) > 0.09
 
 
-def test_hydrostatic_pressure_in_column_at_rest():
+@pytest.mark.parametrize("pressure_solver", ["mprgp", "multigrid"])
+def test_hydrostatic_pressure_in_column_at_rest(pressure_solver):
     """Frictionless column at rest (CB-Geo benchmark, within 3%): the pressure gradient is
-    rho_max g, and the floor's normal stress carries the whole weight of the column."""
+    rho_max g, and the floor's normal stress carries the whole weight of the column; with
+    either pressure solver."""
     model, state = make([0.1, 0.3], 0.01, [{"shape": "box", "min": [0, 0], "max": [0.1, 0.2]}],
-                        alpha=0.0)
+                        alpha=0.0, solver={"pressure_solver": pressure_solver})
     run_to(model, state, 0.5)
     grid = model.grid
     rho_g = model.material.density * 9.81

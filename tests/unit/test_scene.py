@@ -57,6 +57,7 @@ BAD = [
     (BASE + "[solver]\nflip_ratio = 2\n", "[solver] flip_ratio"),
     (BASE + '[solver]\nflip_blend = "linear"\n', "[solver] flip_blend = 'linear'"),
     (BASE + "[solver]\nflip_blend = 1\n", "[solver] flip_blend = 1"),
+    (BASE + '[solver]\npressure_solver = "amg"\n', "[solver] pressure_solver = 'amg'"),
     (BASE + "[solver]\nflip_time = 0\n", "[solver] flip_time"),
     (BASE + "[solver]\nflip_time = -0.01\n", "[solver] flip_time"),
     (BASE + "[solver]\nflip_loose_phi = 2\n", "[solver] flip_loose_phi"),

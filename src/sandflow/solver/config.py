@@ -33,6 +33,16 @@ class FlipBlend(StrEnum):
     """the FLIP fraction flip_ratio kept per ``flip_time`` seconds."""
 
 
+class PressureSolver(StrEnum):
+    """How the pressure QP is solved (``SolverSettings.pressure_solver``, the scene's
+    ``[solver] pressure_solver``); the values are the scene file's strings."""
+
+    MPRGP = "mprgp"
+    """MPRGP from the previous pass's pressure (``qp_kernels.mprgp_pressure``)."""
+    MULTIGRID = "multigrid"
+    """the active-set multigrid solve (``pressure_multigrid``) as MPRGP's warm start."""
+
+
 
 @dataclass(frozen=True)
 class Material:
@@ -96,6 +106,9 @@ class Material:
 FLIP_BLENDS = tuple(FlipBlend)
 """The values of ``SolverSettings.flip_blend``."""
 
+PRESSURE_SOLVERS = tuple(PressureSolver)
+"""The values of ``SolverSettings.pressure_solver``."""
+
 FLIP_TIME = 1.0 / 240.0
 """Default reference time t_ref of the per-unit-time FLIP blend [s] (``SolverSettings.flip_time``):
 about the step of today's flowing scenes (h = 1-2 cm at cfl 0.5: median steps 2.5-6 ms in
@@ -140,6 +153,13 @@ class SolverSettings:
     change after its last pass (about 5e-3); the validation cases friction_angle, repose and
     lube2005_collapse gave the same results within their seed scatter at 1e-4 and 1e-5
     (docs/method.md, QP solvers)."""
+    pressure_solver: PressureSolver = PressureSolver.MPRGP
+    """How the pressure QP is solved (a ``PressureSolver``; no unit). "mprgp" (default): MPRGP
+    warm-started with the previous pass's pressure. "multigrid": first the primal-dual active
+    set method with multigrid-preconditioned conjugate gradients (``pressure_multigrid``),
+    then MPRGP from its result to the same pressure_tol (so the same stopping rule and
+    feasibility); not with bodies (their coupling term keeps plain MPRGP). The density
+    correction's QP keeps MPRGP (docs/method.md, "Multigrid for the pressure")."""
     friction_flux_stop: float = 0.0
     """The last staggered pass's friction QP stops also once its face flux moves, from one
     residual check to the next (5 iterations), by at most this fraction of what the staggered
@@ -186,6 +206,7 @@ class SolverSettings:
 
     def __post_init__(self):
         object.__setattr__(self, "flip_blend", FlipBlend(self.flip_blend))
+        object.__setattr__(self, "pressure_solver", PressureSolver(self.pressure_solver))
 
     def flip_fraction(self, dt: float) -> float:
         """FLIP fraction r of the step's blend v = r v_flip + (1 - r) v_pic.

@@ -37,7 +37,7 @@ import numpy as np
 from . import transfer
 from .bodies import push_particles_out, resolve_wall_contact
 from .colliders import push_out, solid_cells
-from .config import Material, SolverSettings, YieldSet
+from .config import Material, PressureSolver, SolverSettings, YieldSet
 from .coupling import Coupling, NeutralCoupling, couple
 from .emitters import Seeding, emit
 from .forces import BoundaryOwners, step_forces
@@ -445,7 +445,8 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
         if alpha > 0:       # W D2 s + K_ps D2 s
             q_s = [a + b for a, b in zip(q_s, coupling.stress_flux(friction.div(u)))]
         pres, q = pressure.solve(phi_total, q_s, p, tol=s.pressure_tol, rtol=rtol,
-                                 max_iter=s.max_qp_iterations, coupled=p_term)
+                                 max_iter=s.max_qp_iterations, coupled=p_term,
+                                 multigrid=s.pressure_solver == PressureSolver.MULTIGRID)
         p = pres.x
         stats.pressure_iterations += pres.iterations
         stats.pressure_residual = pres.residual
