@@ -27,7 +27,8 @@ collapse_3d_128) unless --cases is given.
 
 The machine may be shared: compare alternatives within one run, and read `loadavg_1min` in
 the record. --yield cone box runs every case with both friction yield sets, one after the
-other (issue 13: the cone against the box in the same run).
+other (issue 13: the cone against the box in the same run); --pressure-solver mprgp multigrid
+likewise with both pressure solvers (issue 14).
 """
 from __future__ import annotations
 
@@ -69,24 +70,27 @@ CASES = {
 }
 
 
-def scene_data(name: str, yield_set: str | None = None) -> dict:
+def scene_data(name: str, yield_set: str | None = None,
+               pressure_solver: str | None = None) -> dict:
     data = {"time": {"end": 100.0}, **json.loads(json.dumps(CASES[name]))}
     if yield_set is not None:
         data["material"]["yield"] = yield_set
+    if pressure_solver is not None:
+        data.setdefault("solver", {})["pressure_solver"] = pressure_solver
     return data
 
 
 def run_case(name: str, steps: int, warmup: int, budget: float | None,
-             yield_set: str | None = None) -> dict:
+             yield_set: str | None = None, pressure_solver: str | None = None) -> dict:
     """Build and time one case in this process (``yield_set``: the scenes' [material] yield,
-    default the simulator's)."""
+    ``pressure_solver`` their [solver] pressure_solver; default the simulator's)."""
     import numpy as np
 
     from sandflow.scene import parse_scene
 
     from sandflow.simulation import build
 
-    data = scene_data(name, yield_set)
+    data = scene_data(name, yield_set, pressure_solver)
     compile_s = C.compile_warmup(len(data["domain"]["size"]), bool(data.get("body")))
     rss0 = C.rss_bytes()
     t0 = time.perf_counter()
@@ -94,6 +98,7 @@ def run_case(name: str, steps: int, warmup: int, budget: float | None,
     setup = time.perf_counter() - t0
     h = model.grid.cell_size
     rec = {"case": name, "yield": model.material.yield_set,
+           "pressure_solver": str(model.settings.pressure_solver),
            "dim": model.grid.dim, "grid": list(model.grid.shape),
            "cells": int(np.prod(model.grid.shape)), "cell_size": h,
            "particles": state.count, "bodies": len(state.bodies),
@@ -113,7 +118,8 @@ def report(rec: dict) -> str:
         return f"{rec['case']}: FAILED: {rec['error']}"
     g = "x".join(str(n) for n in rec["grid"])
     warm = ", ".join(f"{w:.2f}" for w in rec["warmup_step_seconds"])
-    lines = [f"{rec['case']} (yield {rec.get('yield', 'box')}): grid {g} "
+    lines = [f"{rec['case']} (yield {rec.get('yield', 'box')}, pressure "
+             f"{rec.get('pressure_solver', 'mprgp')}): grid {g} "
              f"(h = {rec['cell_size'] * 1000:g} mm), "
              f"{rec['particles']} particles, {rec['bodies']} bodies",
              f"  warm-up (not timed): compile/cache load on a tiny scene "
@@ -156,6 +162,10 @@ def main(argv=None):
     ap.add_argument("--yield", dest="yield_sets", nargs="+", choices=("cone", "box"),
                     help="run each case with these [material] yield sets, one after the other "
                     "(default: the simulator's default)")
+    ap.add_argument("--pressure-solver", dest="pressure_solvers", nargs="+",
+                    choices=("mprgp", "multigrid"),
+                    help="run each case with these [solver] pressure_solver values, one after "
+                    "the other (default: the simulator's default)")
     ap.add_argument("--worker", metavar="NAME", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     steps = args.steps if args.steps is not None else (2 if args.quick else 5)
@@ -163,7 +173,8 @@ def main(argv=None):
 
     if args.worker:
         rec = run_case(args.worker, steps, warmup, args.budget,
-                       args.yield_sets[0] if args.yield_sets else None)
+                       args.yield_sets[0] if args.yield_sets else None,
+                       args.pressure_solvers[0] if args.pressure_solvers else None)
         print("RESULT " + json.dumps(rec), flush=True)
         return 0
     if args.list:
@@ -177,12 +188,15 @@ def main(argv=None):
     print(f"{steps} timed steps after {warmup} warm-up step(s) per case; budget "
           f"{args.budget:g} s per case\n", flush=True)
     failed = 0
-    runs = [(name, y) for name in cases for y in (args.yield_sets or [None])]
-    for name, yield_set in runs:
+    runs = [(name, y, ps) for name in cases for y in (args.yield_sets or [None])
+            for ps in (args.pressure_solvers or [None])]
+    for name, yield_set, pressure_solver in runs:
         cmd = [sys.executable, __file__, "--worker", name, "--steps", str(steps),
                "--warmup", str(warmup), "--budget", str(args.budget)]
         if yield_set is not None:
             cmd += ["--yield", yield_set]
+        if pressure_solver is not None:
+            cmd += ["--pressure-solver", pressure_solver]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
         lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
