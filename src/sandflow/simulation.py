@@ -299,7 +299,24 @@ _MISSING = object()
 
 ADDED_LATER = {("solver", "friction_flux_stop"): 0.0, ("solver", "pressure_solver"): "mprgp"}
 """Keys of the effective record added after run folders were written, with the value that does
-what those runs did: a run recorded without one resumes when the scene has that value."""
+what those runs did: a run recorded without one resumes with that value (``as_it_ran``) unless
+the scene sets the key itself, and then only if it sets that value."""
+
+
+def as_it_ran(scene: Scene, record) -> Scene:
+    """The scene with each ``ADDED_LATER`` [solver] setting that a run's record (its
+    checkpoint's effective record) lacks, and the scene (file and --set) does not set, at the
+    value that does what the run did: a run started before a default changed resumes as it
+    ran (pressure_solver: "mprgp" before the multigrid became the default)."""
+    if not isinstance(record, dict):
+        return scene
+    written = scene.source.get("solver") or {}
+    recorded = record.get("solver") or {}
+    old = {key: value for (table, key), value in ADDED_LATER.items()
+           if table == "solver" and key not in recorded and key not in written}
+    if not old:
+        return scene
+    return dataclasses.replace(scene, settings=dataclasses.replace(scene.settings, **old))
 
 
 def with_added_keys(record):
@@ -673,6 +690,8 @@ def _run_locked(scene, out, progress, resume, scene_file, stop) -> dict:
             ck = load_checkpoint(out)
         except CheckpointError as exc:
             raise ResumeError(str(exc)) from None
+        scene = as_it_ran(scene, ck.meta.get("effective"))
+        effective = effective_record(scene)
         diff = scene_difference(with_added_keys(ck.meta.get("effective")), effective)
         if diff:
             started = ck.meta.get("overrides") or []

@@ -276,7 +276,10 @@ def test_a_run_folder_written_before_the_solver_subpackage_resumes_bitwise(tmp_p
     shutil.copytree(data / "run", old)
     assert load_checkpoint(old).frame == 5
     fresh = tmp_path / "fresh"
-    assert main(["run", str(data / "scene.toml"), "--out", str(fresh), "--quiet"]) == 0
+    # the run predates the multigrid pressure default: it resumes as it ran (MPRGP), which a
+    # fresh run reproduces with that setting
+    assert main(["run", str(data / "scene.toml"), "--out", str(fresh), "--quiet",
+                 "--set", 'solver.pressure_solver="mprgp"']) == 0
     assert main(["run", str(data / "scene.toml"), "--out", str(old), "--quiet", "--resume"]) == 0
     names = sorted(p.name for p in (fresh / "frames").glob("*.npz"))
     assert names == sorted(p.name for p in (old / "frames").glob("*.npz")) and len(names) == 11
@@ -310,3 +313,27 @@ def test_a_run_recorded_before_a_setting_existed_resumes_only_with_its_old_value
         assert diff.startswith(f"{table}.{key}: ") and diff.endswith(f"in the run, {shown} now"), diff
     assert recorded == {"solver": {"cfl": 0.5}}        # the record itself is left as it was
     assert with_added_keys(None) is None
+
+
+def test_a_run_recorded_before_a_default_changed_resumes_as_it_ran_unless_told_otherwise(
+        tmp_path, capsys):
+    """An ``ADDED_LATER`` setting the run's record lacks: the resume takes the run's old value
+    (``simulation.as_it_ran``) when the scene does not set the key, and refuses, naming the
+    key, when the scene sets another value."""
+    import shutil
+    from pathlib import Path
+    data = Path(__file__).parent / "data" / "pre_move"
+    old = tmp_path / "old"
+    shutil.copytree(data / "run", old)
+    assert main(["run", str(data / "scene.toml"), "--out", str(old), "--quiet", "--resume",
+                 "--set", 'solver.pressure_solver="multigrid"']) == 2
+    err = capsys.readouterr().err
+    assert "solver.pressure_solver" in err and len(err.strip().splitlines()) == 1
+    from sandflow.scene import load_scene
+    from sandflow.simulation import as_it_ran
+    from sandflow.solver.config import PressureSolver
+    scene = load_scene(data / "scene.toml")
+    assert scene.settings.pressure_solver == PressureSolver.MULTIGRID
+    assert as_it_ran(scene, {"solver": {}}).settings.pressure_solver == PressureSolver.MPRGP
+    kept = as_it_ran(scene, {"solver": {"pressure_solver": "multigrid"}})
+    assert kept.settings.pressure_solver == PressureSolver.MULTIGRID

@@ -161,6 +161,6 @@ def test_the_scene_file_chooses_the_pressure_solver():
     from sandflow.solver.config import PressureSolver
     base = {"domain": {"size": [0.2, 0.2], "cell_size": 0.02}, "time": {"end": 0.1},
             "sand": [{"shape": "box", "min": [0.0, 0.0], "max": [0.1, 0.1]}]}
-    assert parse_scene(base).settings.pressure_solver == PressureSolver.MPRGP
-    chosen = parse_scene({**base, "solver": {"pressure_solver": "multigrid"}})
-    assert chosen.settings.pressure_solver == PressureSolver.MULTIGRID
+    assert parse_scene(base).settings.pressure_solver == PressureSolver.MULTIGRID
+    chosen = parse_scene({**base, "solver": {"pressure_solver": "mprgp"}})
+    assert chosen.settings.pressure_solver == PressureSolver.MPRGP

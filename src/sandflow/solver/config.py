@@ -40,7 +40,8 @@ class PressureSolver(StrEnum):
     MPRGP = "mprgp"
     """MPRGP from the previous pass's pressure (``qp_kernels.mprgp_pressure``)."""
     MULTIGRID = "multigrid"
-    """the active-set multigrid solve (``pressure_multigrid``) as MPRGP's warm start."""
+    """the active-set multigrid solve (``pressure_multigrid``) as MPRGP's warm start (the
+    default)."""
 
 
 
@@ -153,13 +154,14 @@ class SolverSettings:
     change after its last pass (about 5e-3); the validation cases friction_angle, repose and
     lube2005_collapse gave the same results within their seed scatter at 1e-4 and 1e-5
     (docs/method.md, QP solvers)."""
-    pressure_solver: PressureSolver = PressureSolver.MPRGP
-    """How the pressure QP is solved (a ``PressureSolver``; no unit). "mprgp" (default): MPRGP
-    warm-started with the previous pass's pressure. "multigrid": first the primal-dual active
-    set method with multigrid-preconditioned conjugate gradients (``pressure_multigrid``),
-    then MPRGP from its result to the same pressure_tol (so the same stopping rule and
-    feasibility); not with bodies (their coupling term keeps plain MPRGP). The density
-    correction's QP keeps MPRGP (docs/method.md, "Multigrid for the pressure")."""
+    pressure_solver: PressureSolver = PressureSolver.MULTIGRID
+    """How the pressure QP is solved (a ``PressureSolver``; no unit). "multigrid" (default):
+    first the primal-dual active set method with multigrid-preconditioned conjugate gradients
+    (``pressure_multigrid``), then MPRGP from its result to the same pressure_tol (so the same
+    stopping rule and feasibility); with bodies plain MPRGP (their coupling term is not in the
+    preconditioner). "mprgp": MPRGP warm-started with the previous pass's pressure (the only
+    solver before issue 14's multigrid). The density correction's QP keeps MPRGP
+    (docs/method.md, "Multigrid for the pressure")."""
     friction_flux_stop: float = 0.0
     """The last staggered pass's friction QP stops also once its face flux moves, from one
     residual check to the next (5 iterations), by at most this fraction of what the staggered
