@@ -33,11 +33,14 @@ import numpy as np
 import _common as C
 
 
-def pile(dim, domain, block=0.2, h=0.01, active=True, height=None):
+def pile(dim, domain, block=0.2, h=0.01, active=True, height=None, pressure_solver=None):
     height = block if height is None else height
+    solver = {"active_region": active}
+    if pressure_solver is not None:
+        solver["pressure_solver"] = pressure_solver
     return {"domain": {"size": list(domain), "cell_size": h},
             "material": {"alpha": 0.5}, "time": {"end": 100.0},
-            "solver": {"active_region": active},
+            "solver": solver,
             "sand": [{"shape": "box", "min": [0.0] * dim,
                       "max": [block] * (dim - 1) + [height]}]}
 
@@ -100,13 +103,15 @@ def part_domain(dim, steps, repeats, h, block):
             "max_ratio_active": max(r["ratio_to_tight"] for r in rows if "no_region" not in r["config"])}
 
 
-def part_slope(steps, repeats, h):
+def part_slope(steps, repeats, h, pressure_solver=None):
     widths = [16, 23, 32, 45, 64]
-    configs = [(f"w{w}", pile(2, [3.0, 1.5], block=w * h, height=2 * w * h, h=h))
+    configs = [(f"w{w}", pile(2, [3.0, 1.5], block=w * h, height=2 * w * h, h=h,
+                              pressure_solver=pressure_solver))
                for w in widths]
     best = round_robin(configs, steps, repeats)
     rows = []
-    print(f"\n2D columns w x 2w cells, h = {h * 1000:g} mm, in a 3 x 1.5 m domain:")
+    print(f"\n2D columns w x 2w cells, h = {h * 1000:g} mm, in a 3 x 1.5 m domain"
+          + (f", pressure solver {pressure_solver}:" if pressure_solver else ":"))
     print(f"{'w':>4} {'particles':>9} {'sand cells':>10} {'region cells':>12} {'s/step':>9} "
           f"{'QP it/step':>10} {'s per QP it':>11}")
     for (name, _), w in zip(configs, widths):
@@ -137,6 +142,7 @@ def part_slope(steps, repeats, h):
         print(f"  {k}: {v:.2f}")
     print("  (target: seconds per step vs active cells <= 1.1)")
     return {"part": "slope", "dim": 2, "cell_size": h, "steps": steps, "repeats": repeats,
+            "pressure_solver": pressure_solver or "default",
             "region_cell_range": span, "rows": rows, "slopes": fits}
 
 
@@ -146,6 +152,10 @@ def main(argv=None):
     ap.add_argument("--dim", type=int, choices=[2, 3], default=2, help="for --part domain")
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--pressure-solver", dest="pressure_solvers", nargs="+",
+                    choices=("mprgp", "multigrid"),
+                    help="--part slope with each of these [solver] pressure_solver values, one "
+                    "after the other (default: the simulator's default)")
     ap.add_argument("--results")
     ap.add_argument("--no-save", action="store_true")
     args = ap.parse_args(argv)
@@ -160,7 +170,8 @@ def main(argv=None):
             out.append(part_domain(3, args.steps, args.repeats, h=0.025, block=0.2))
     if args.part in ("slope", "all"):
         print(f"compile warm-up: {C.compile_warmup(2):.1f} s", file=sys.stderr)
-        out.append(part_slope(args.steps, args.repeats, 0.01))
+        for solver in args.pressure_solvers or [None]:
+            out.append(part_slope(args.steps, args.repeats, 0.01, solver))
     for rec in out:
         rec = C.stamp(rec, "scaling")
         if not args.no_save:
