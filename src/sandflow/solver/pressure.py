@@ -21,6 +21,7 @@ from .operator_kernels import (face_classes, pressure_apply_2d, pressure_apply_3
 from .grid import axis_first
 from .operators import grad, grad_adjoint
 from .packing import Packing
+from .pressure_multigrid import ActiveSetMultigrid
 from .qp import QPResult, mprgp
 from .qp_kernels import NO_COUPLING, mprgp_pressure
 
@@ -54,6 +55,7 @@ class PressureProblem:
         if grid.dim == 2:
             classes.append(np.zeros(0, dtype=np.int8))
         self._flat_args = ((tuple(int(n) for n in grid.shape) + (0,))[:3], *classes, walls)
+        self._multigrid = None      # ``solve_multigrid``'s ActiveSetMultigrid, made on first use
 
     @property
     def layouts(self) -> list[tuple[int, ...]]:
@@ -167,8 +169,7 @@ class PressureProblem:
         tolerance): MPRGP then stops on the same KKT residual, max(tol, rtol * the residual at
         x0). The result's iterations and matvecs count both solvers' (a multigrid CG iteration
         is one product and one V-cycle)."""
-        from .pressure_multigrid import ActiveSetMultigrid
-        if getattr(self, "_multigrid", None) is None:
+        if self._multigrid is None:
             self._multigrid = ActiveSetMultigrid(self)
         mg = self._multigrid
         x_mg, tol_used = mg.solve(b, x0, tol=tol, rtol=rtol)
