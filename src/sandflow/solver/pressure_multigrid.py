@@ -157,6 +157,10 @@ def coarsen(dims, offsets, level, D, weights, diag):
         diag[c] = s
 
 
+# ``_gs_colour`` and ``_residual`` write the same six-neighbour stencil out, each in a 2D and a
+# 3D loop: one shared inline stencil helper (the same sums bit for bit) made the V-cycle 9%
+# slower in 3D and 20% in 2D (interleaved timings on the captured pressure QPs), a branch on
+# the sign or on 2D inside it 2x slower.
 @nb.njit(cache=True)
 def _gs_colour(dims, offsets, level, weights, diag, r, x, colour):
     """One Gauss-Seidel half-sweep of S x = r on the level's cells of parity ``colour``."""
@@ -463,7 +467,6 @@ class ActiveSetMultigrid:
     def __init__(self, problem, max_outer: int = 8, max_cg: int = 200):
         grid = problem.mask.grid
         shape = tuple(int(n) for n in grid.shape)
-        self.shape3 = shape + (1,) * (3 - len(shape))
         self.problem = problem
         self.max_outer = max_outer
         self.max_cg = max_cg
@@ -476,7 +479,7 @@ class ActiveSetMultigrid:
         if walls:
             for a in range(len(shape)):
                 self.wall_offsets[a] = problem.packing.offsets[1 + a]
-        self.hierarchy = Hierarchy(self.shape3)
+        self.hierarchy = Hierarchy(shape + (1,) * (3 - len(shape)))     # 2D: one cell thick
         self.variable = np.zeros(problem.packing.size, dtype=bool)
         self.variable[problem.variable] = True
         self.stats = {}
