@@ -34,7 +34,7 @@ def fista(qp, x0, max_iter, tol=0.0):
     """FISTA with restart on the captured QP (the step's compiled loop); (x, its, kkt, s)."""
     b = qp["G"].T @ qp["q_p"]
     t0 = time.perf_counter()
-    x, it, _, res, _, _ = apgd_csr(qp["indptr"], qp["indices"], qp["data"], b, qp["m"],
+    x, it, _, res, _, _, _ = apgd_csr(qp["indptr"], qp["indices"], qp["data"], b, qp["m"],
                                 int(qp["n_balls"]), np.asarray(x0, dtype=np.float64),
                                 1.0 / float(qp["lipschitz"]), tol=float(tol), rtol=0.0,
                                 max_iter=int(max_iter), check_every=5, ball_k=int(qp["ball_k"]))

@@ -218,6 +218,32 @@ def test_compiled_support_loop_matches_apgd():
             assert np.isclose(got.residual, ref.residual, rtol=1e-12, atol=0)
 
 
+@pytest.mark.parametrize("yield_set", ["box", "cone"])
+@pytest.mark.parametrize("shape", [(9, 7), (6, 5, 7)])
+def test_backtracking_step_takes_the_python_iterates_on_every_path(shape, yield_set):
+    """step_start < 1 (``SolverSettings.friction_step_start``): the compiled loops on each path
+    (CSR and stencil on the support, all unknowns) take the iterates of ``qp.apgd`` with the
+    same lipschitz_start (``compiled=False``): same iterations, products (the redone steps
+    counted), step; and they reach the fixed step's solution, with a longer step."""
+    from sandflow.solver.friction_cone import ConeFrictionProblem
+    fp, p, p_wall, q_p = _friction_case(shape, 4)
+    if yield_set == "cone":
+        fp = ConeFrictionProblem(fp.mask)
+    x0 = np.random.default_rng(5).standard_normal(fp.packing.size) * 0.1
+    kw = dict(tol=1e-11, max_iter=20000)
+    fixed, q_fixed = fp.solve(q_p, 0.5, p, p_wall, x0, support=False, **kw)
+    ref, q_ref = fp.solve(q_p, 0.5, p, p_wall, x0, compiled=False, step_start=0.1, **kw)
+    assert ref.converged and ref.step > 1.0 / fp.lipschitz
+    assert ref.matvecs > ref.iterations + 1                 # some steps were redone
+    for support in ("csr", "stencil", False):
+        got, q_got = fp.solve(q_p, 0.5, p, p_wall, x0, support=support, step_start=0.1, **kw)
+        assert got.iterations == ref.iterations and got.matvecs == ref.matvecs
+        assert got.step == ref.step
+        assert np.allclose(got.x, ref.x, rtol=0, atol=1e-12 * np.abs(ref.x).max())
+    for a, b in zip(q_ref, q_fixed):
+        assert np.allclose(a, b, rtol=0, atol=1e-8 * np.abs(b).max())
+
+
 def test_friction_step_bound_holds_on_traceless_stresses():
     """lambda_max(P A2 P) <= ``lipschitz`` (16 in 3D, P the projection onto traceless diagonal
     triples; 8 in 2D) on grids with walls and solids, and the bound is nearly reached."""

@@ -249,6 +249,35 @@ def test_apgd_adaptive_step_and_rtol(seed, pkind, bkind):
     assert loose_m.residual <= 0.1 * r0
 
 
+@pytest.mark.parametrize("seed,pkind,bkind", [c for c in CASES if c[1] != "singular"][::2])
+def test_apgd_backtracking_step_keeps_the_descent_lemma_and_the_minimiser(seed, pkind, bkind):
+    """lipschitz_start: the step starts at 1 / lipschitz_start and shrinks (never below 1 / L)
+    only where a step fails d.A d <= d.d / step, so every accepted step decreases the model as
+    a 1/step step must; it reaches the fixed step's minimiser, and a start at the bound is the
+    fixed step."""
+    A, b, _, _ = make_problem(seed, pkind)
+    lo, hi = make_bounds(seed, b.size, bkind)
+    x0 = np.random.default_rng(seed).standard_normal(b.size)
+    L = np.linalg.norm(A, 2)
+    proj = BoxProjector(lo, hi, b.size)
+    steps = []
+
+    def apply(v):
+        steps.append(v.copy())
+        return A @ v
+    fixed = apgd(lambda v: A @ v, b, proj, x0, tol=1e-10, max_iter=100_000, lipschitz=L)
+    same = apgd(lambda v: A @ v, b, proj, x0, tol=1e-10, max_iter=100_000, lipschitz=L,
+                lipschitz_start=L)
+    assert same.iterations == fixed.iterations and np.array_equal(same.x, fixed.x)
+    back = apgd(apply, b, proj, x0, tol=1e-10, max_iter=100_000, lipschitz=L,
+                lipschitz_start=0.05 * L)
+    assert back.converged and np.all(lo <= back.x) and np.all(back.x <= hi)
+    assert 1.0 / L <= back.step <= 20.0 / L
+    assert back.matvecs > back.iterations + 1               # it did backtrack
+    assert np.linalg.norm(back.x - fixed.x) <= 1e-5 * max(1.0, np.linalg.norm(fixed.x))
+    assert back.residual == pytest.approx(box_residual(A, b, lo, hi, back.x), rel=1e-6, abs=1e-14)
+
+
 @pytest.mark.parametrize("seed", range(8))
 def test_apgd_block_sum_zero_matches_slsqp(seed):
     rng = np.random.default_rng(seed)

@@ -169,6 +169,13 @@ class SolverSettings:
     staggered loop's own change is the accuracy the step has anyway, and at rest it is small,
     so resting sand keeps the friction_tol stop. 0 turns it off: the KKT residual alone. 0.05
     cuts 3D friction iterations by 18-34% (side by side in docs/method.md) [-]."""
+    friction_step_start: float = 1.0
+    """Where the friction solver's FISTA step starts, as a fraction of the proven step bound's
+    curvature L (the step 1 / (friction_step_start L)); below 1 the step backtracks, divided by
+    1.5 whenever a step d fails the descent-lemma test d.A d <= d.d / step (never below 1 / L),
+    within each solve (``qp.apgd``'s lipschitz_start). 1 keeps the fixed step 1 / L. The 3D
+    cone's bound L = 8 is loose: its operator's largest eigenvalue is 4.8-5.4 in walled
+    regions (docs/method.md, "Friction step bound") [-]."""
     max_qp_iterations: int = 3000
     """Cap on the iterations of each QP solve [iterations]."""
     staggered_iterations: int = 3

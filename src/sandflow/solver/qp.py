@@ -46,6 +46,7 @@ class QPResult:
     residual: float    # ||x - P_C(x - (A x + b))||_inf, from an exactly computed gradient
     converged: bool    # residual <= tol (or, for friction, its flux stop: flux_stop)
     flux_stop: bool = False     # the friction QP stopped on its flux's change (``flux_tol``)
+    step: float = 0.0           # FISTA: the last step taken (backtracking: where it ended)
 
 
 def natural_residual(x: np.ndarray, grad: np.ndarray, project: Callable[[np.ndarray], np.ndarray]) -> float:
@@ -220,7 +221,7 @@ class _CallableProjector:
 def apgd(apply_A: ApplyA, b: np.ndarray, project, x0: np.ndarray, *,
          tol: float = 1e-6, rtol: float = 0.0, max_iter: int = 1000,
          lipschitz: float | None = None, check_every: int = 5,
-         adaptive: bool = False) -> QPResult:
+         adaptive: bool = False, lipschitz_start: float | None = None) -> QPResult:
     """Minimise ``1/2 x^T A x + b^T x`` over a closed convex set C by restarted FISTA.
 
     A is symmetric positive semi-definite (given as ``apply_A``); C is given by its Euclidean
@@ -242,6 +243,14 @@ def apgd(apply_A: ApplyA, b: np.ndarray, project, x0: np.ndarray, *,
     no step is shorter than the fixed scheme's. On the friction QPs of a 3D collapse it took 23%
     fewer matrix-vector products, but sub-critical piles held with it rested worse (bulk creep
     up to 0.017 against 0.005 cell/s over six piles), so it is off by default.
+
+    lipschitz_start (below lipschitz; not with adaptive): monotone backtracking (Beck & Teboulle
+    2009, sec. 4). The step starts at 1/lipschitz_start; a step d = x_{k+1} - y_k with
+    d.A d > d.d / step is redone with the step divided by ``qp_kernels.BACKTRACK`` (never below
+    1/lipschitz), and the step never grows back, so the accepted steps satisfy the descent
+    lemma and FISTA keeps its O(1/k^2) rate with the largest step taken's constant. Where the
+    global bound is loose (the cone's in 3D: docs/method.md, "Friction step bound") the steps
+    are longer. The result's ``step`` is the last one, a start for the next solve.
     """
     b = np.ascontiguousarray(b, dtype=np.float64)
     proj = project if hasattr(project, "gradient_step") else _CallableProjector(project)
@@ -257,9 +266,19 @@ def apgd(apply_A: ApplyA, b: np.ndarray, project, x0: np.ndarray, *,
     L_max = L
     if adaptive:
         L = 0.5 * L_max
+    backtrack = lipschitz_start is not None and not adaptive
+    step = max(1.0 / L, 1.0 / lipschitz_start) if backtrack else 1.0 / L
     while res > tol and it < max_iter:
         it += 1
         while True:
+            if backtrack:
+                proj.gradient_step(y, Ay, b, step, xn)
+                Axn = A(xn)
+                dot, dAd, dd = qk.fista_step_terms(x, xn, y, Axn, Ay)
+                if dAd * step <= dd or step <= 1.0 / L_max:
+                    break
+                step = max(step / qk.BACKTRACK, 1.0 / L_max)
+                continue
             proj.gradient_step(y, Ay, b, 1.0 / L, xn)
             Axn = A(xn)
             if not adaptive:
@@ -269,11 +288,15 @@ def apgd(apply_A: ApplyA, b: np.ndarray, project, x0: np.ndarray, *,
                 L = max(0.98 * L, 1e-3 * L_max)
                 break
             L = min(2.0 * L, L_max)
-        t = qk.fista_momentum(x, Ax, xn, Axn, y, Ay, t)
+        if backtrack:
+            t = qk.fista_extrapolate(x, Ax, xn, Axn, y, Ay, t, dot)
+        else:
+            t = qk.fista_momentum(x, Ax, xn, Axn, y, Ay, t)
         x, xn, Ax = xn, x, Axn
         checked = it % every == 0
         if checked:
             res = proj.residual(x, Ax, b)
     if not checked:
         res = proj.residual(x, Ax, b)
-    return QPResult(x=x, iterations=it, matvecs=A.calls, residual=res, converged=bool(res <= tol))
+    return QPResult(x=x, iterations=it, matvecs=A.calls, residual=res, converged=bool(res <= tol),
+                    step=step if backtrack else 1.0 / L)

@@ -157,6 +157,30 @@ def fista_momentum(x, Ax, xn, Axn, y, Ay, t):
     dot = 0.0
     for i in range(x.size):
         dot += (y[i] - xn[i]) * (xn[i] - x[i])
+    return fista_extrapolate(x, Ax, xn, Axn, y, Ay, t, dot)
+
+
+@nb.njit(cache=True)
+def fista_step_terms(x, xn, y, Axn, Ay):
+    """(restart test (y - xn) . (xn - x), d . A d, d . d) for the step d = xn - y (A d = A xn -
+    A y) in one pass: the backtracking FISTA's descent-lemma test and ``fista_momentum``'s
+    restart test (summed in the same order, so ``fista_extrapolate`` with it is
+    ``fista_momentum``)."""
+    dot = 0.0
+    dAd = 0.0
+    dd = 0.0
+    for i in range(x.size):
+        d = xn[i] - y[i]
+        dot -= d * (xn[i] - x[i])
+        dAd += d * (Axn[i] - Ay[i])
+        dd += d * d
+    return dot, dAd, dd
+
+
+@nb.njit(cache=True)
+def fista_extrapolate(x, Ax, xn, Axn, y, Ay, t, dot):
+    """``fista_momentum`` given its restart test ``dot`` = (y - xn) . (xn - x): restart or
+    extrapolate, in place on (y, Ay); returns the new t."""
     if dot > 0.0:
         for i in range(x.size):
             y[i] = xn[i]
@@ -363,10 +387,15 @@ def _residual(x, Ax, b, box, lo, m, n_triples, ball_k, work):
     return traceless_residual(x, Ax, b, m, n_triples, work)
 
 
+BACKTRACK = 1.5
+"""The factor by which a backtracking FISTA step (``apgd_friction``'s inv_L0, ``qp.apgd``'s
+lipschitz_start) shrinks when it fails the descent-lemma test."""
+
+
 @nb.njit(cache=True)
 def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, n_box, coupled, cp,
                   var, full, b, m, n_triples, ball_k, x0, inv_L, tol, rtol, max_iter, check_every,
-                  flux_tol):
+                  flux_tol, inv_L0):
     """``qp.apgd`` on min 1/2 x^T A x + b^T x over the traceless-box set of bound m with n_triples
     triples (n_triples = 0: the box |x_i| <= m_i), or with ball_k > 0 over the ball set of
     n_triples balls of ball_k components (``project_balls_into``), A given as in
@@ -384,7 +413,12 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, n_bo
     at a check, the flux moved by at most flux_tol since the previous check (x_0 for the
     first): ||G (x_k - x_j)||_2 = sqrt((x_k - x_j) . (A x_k - A x_j)) <= flux_tol, the energy
     norm of A = G^T G (+ the coupling term), i.e. the 2-norm of the face flux's change.
-    Returns (x, iterations, matvecs, residual, the tolerance used, stopped on the flux)."""
+    With inv_L0 > inv_L the step backtracks (``qp.apgd``'s ``lipschitz_start``): it starts at
+    inv_L0, and a step d = x_{k+1} - y_k with d . A d > d . d / step is redone with the step
+    divided by BACKTRACK (never below inv_L; it never grows back), so every accepted step
+    satisfies the descent lemma of a 1/step step (Beck & Teboulle 2009, sec. 4).
+    Returns (x, iterations, matvecs, residual, the tolerance used, stopped on the flux, the
+    final step)."""
     n = b.size
     x = np.empty(n)
     work = cone_work(shape, n_box) if cone else cone_work((0, 0, 0), 0)
@@ -413,17 +447,31 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, n_bo
     x_check = x.copy() if track else np.empty(0)
     Ax_check = Ax.copy() if track else np.empty(0)
     flux_stop = False
+    step = max(inv_L, inv_L0)
+    redone = 0
+    dot = 0.0
     while res > tol and it < max_iter:
         it += 1
-        if box:
-            box_gradient_step(y, Ay, b, inv_L, lo, m, xn)
-        elif ball_k > 0:
-            ball_gradient_step(y, Ay, b, inv_L, m, n_triples, ball_k, xn)
+        while True:
+            if box:
+                box_gradient_step(y, Ay, b, step, lo, m, xn)
+            elif ball_k > 0:
+                ball_gradient_step(y, Ay, b, step, m, n_triples, ball_k, xn)
+            else:
+                traceless_gradient_step(y, Ay, b, step, m, n_triples, xn)
+            Axn = _friction_operator(xn, Axn, indptr, indices, data, shape, c0, c1, c2, cone,
+                                     interior, work, coupled, cp, var, full, afull)
+            if inv_L0 <= inv_L:
+                break
+            dot, dAd, dd = fista_step_terms(x, xn, y, Axn, Ay)
+            if dAd * step <= dd or step <= inv_L:
+                break
+            step = max(step / BACKTRACK, inv_L)
+            redone += 1
+        if inv_L0 > inv_L:
+            t = fista_extrapolate(x, Ax, xn, Axn, y, Ay, t, dot)
         else:
-            traceless_gradient_step(y, Ay, b, inv_L, m, n_triples, xn)
-        Axn = _friction_operator(xn, Axn, indptr, indices, data, shape, c0, c1, c2, cone,
-                                 interior, work, coupled, cp, var, full, afull)
-        t = fista_momentum(x, Ax, xn, Axn, y, Ay, t)
+            t = fista_momentum(x, Ax, xn, Axn, y, Ay, t)
         x, xn = xn, x
         Ax, Axn = Axn, Ax
         checked = it % every == 0
@@ -440,7 +488,7 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, n_bo
                 Ax_check[:] = Ax
     if not checked:
         res = _residual(x, Ax, b, box, lo, m, n_triples, ball_k, scratch)
-    return x, it, it + 1, res, tol, flux_stop
+    return x, it, it + 1 + redone, res, tol, flux_stop, step
 
 
 NO_COUPLING = (np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2)), np.zeros(0),
@@ -459,31 +507,32 @@ _NOT_CONE = (False, np.zeros(0, dtype=np.int8), 0)
 
 
 def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, *, tol, rtol, max_iter,
-             check_every=5, ball_k=0, flux_tol=0.0):
+             check_every=5, ball_k=0, flux_tol=0.0, inv_L0=0.0):
     """``apgd_friction`` for A = G^T G (G in CSR form: indptr, indices, data)
     without coupling: ``qp.apgd``'s iterates over the traceless-box set of bound m (ball_k > 0:
     the ball set of n_triples balls). Returns (x, iterations, matvecs, residual, the tolerance
-    used, stopped on the flux: ``flux_tol``)."""
+    used, stopped on the flux: ``flux_tol``, the final step: ``inv_L0``)."""
     return apgd_friction(indptr, indices, data, *_NO_GRID, *_NOT_CONE, False, NO_COUPLING,
                          *_ALL, b, m, n_triples, int(ball_k), x0, inv_L, tol, rtol, max_iter,
-                         check_every, float(flux_tol))
+                         check_every, float(flux_tol), float(inv_L0))
 
 
 def apgd_stencil(shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, *, tol, rtol,
                  max_iter, check_every=5, var=None, n_full=0, ball_k=0, interior=None, n_box=0,
-                 flux_tol=0.0):
+                 flux_tol=0.0, inv_L0=0.0):
     """``apgd_friction`` for A = A2 by the stencil (plus the coupling term ``cp`` when
     ``coupled``), over all unknowns, or when ``var`` is given over those of its (sorted)
     indices into the n_full unknowns only (b, m, x0 and ``cp`` indexed like var, the others
     fixed at 0). With ``interior`` (the edges' flags) the cone yield set's stencil (n_box: the
     size of the box layout it composes) and, with ball_k > 0, its ball set. Returns (x,
-    iterations, matvecs, residual, the tolerance used, stopped on the flux: ``flux_tol``)."""
+    iterations, matvecs, residual, the tolerance used, stopped on the flux: ``flux_tol``, the
+    final step: ``inv_L0``)."""
     sub = _ALL if var is None else (np.ascontiguousarray(var, dtype=np.int64), np.zeros(n_full))
     cone = _NOT_CONE if interior is None else (
         True, np.ascontiguousarray(interior, dtype=np.int8), int(n_box))
     return apgd_friction(*_NO_CSR, shape, c0, c1, c2, *cone, coupled, cp, *sub, b, m, n_triples,
                          int(ball_k), x0, inv_L, tol, rtol, max_iter, check_every,
-                         float(flux_tol))
+                         float(flux_tol), float(inv_L0))
 
 
 # ---- MPRGP on the pressure operator, the whole loop compiled ---------------------------------

@@ -435,7 +435,8 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
                         else 0.0)
             fres, _ = friction.solve(q_p, alpha, p_cell, p_wall, u, tol=s.friction_tol,
                                      rtol=rtol, max_iter=s.max_qp_iterations, coupled=f_term,
-                                     phi=fields.phi, wall_mu=wall_mu, flux_tol=flux_tol)
+                                     phi=fields.phi, wall_mu=wall_mu, flux_tol=flux_tol,
+                                     step_start=s.friction_step_start)
             u = fres.x
             stats.friction_iterations += fres.iterations
             stats.friction_residual = fres.residual
