@@ -28,13 +28,13 @@ columns 25 / 50 / 100 cells at 0.15 s, 3D columns 10 / 20 cells at 0.1 s; idle 2
   to 1e-6 (3.1e-5 / 2.1e-5 / 6.1e-5), 11 / 12 / 13 to 1e-8, 13 / 13 / 15 to 1e-10 (0.4 / 1.8 /
   15 s to 1e-4 on the loaded machine). 3D 10 / 20 (11.7k / 85k
   unknowns): 11 / 11 iterations to 1e-6 with flux errors 3.4e-5 / 4.6e-5 against FISTA's
-  reference (FISTA from the step's warm start: 1,280 / 1,280 iterations to 1e-4 and 5,120 /
-  10,240 to 1e-5); 3D 10 to 1e-4 / 1e-8 / 1e-10: 7 / 14 / 18 iterations, 4.4e-4 / 4.1e-6 /
-  7.3e-7. So unlike FISTA, block Gauss-Seidel, ADMM and the truncated Newton step in 3D, the
+  reference, 14 / 15 to 1e-8 with 4.1e-6 / 4.4e-6 (FISTA from the step's warm start: 1,280 /
+  1,280 iterations to 1e-4 and 5,120 / 10,240 to 1e-5); 3D 10 to 1e-4 / 1e-10: 7 / 18
+  iterations, 4.4e-4 / 7.3e-7. So unlike FISTA, block Gauss-Seidel, ADMM and the truncated Newton step in 3D, the
   interior point method's iterations do not grow with the grid, from a cold start, and it
   reaches flux errors FISTA does not reach in thousands of iterations.
 - Its cost is the linear algebra: 3.5 / 5.0 / 7.7 s for 3D 10 (7 / 11 / 14 iterations) and 313
-  s for 3D 20 (11 iterations) with the direct factorisation, against 20-80 ms for FISTA's
+  / 384 s for 3D 20 (11 / 15 iterations) with the direct factorisation, against 20-80 ms for FISTA's
   step-sized solve. The interior point method is only a candidate with an iterative solve of
   its KKT systems whose cost is a few dozen products, and those systems are the high-contrast
   ones of the truncated Newton step (the scaling of a cone at its bound grows as 1 / the

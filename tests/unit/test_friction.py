@@ -221,7 +221,8 @@ def test_compiled_support_loop_matches_apgd():
 @pytest.mark.parametrize("yield_set", ["box", "cone"])
 @pytest.mark.parametrize("shape", [(9, 7), (6, 5, 7)])
 def test_backtracking_step_takes_the_python_iterates_on_every_path(shape, yield_set):
-    """step_start < 1 (``SolverSettings.friction_step_start``): the compiled loops on each path
+    """step_start (``SolverSettings.friction_step_start``) that starts the step beyond the
+    bound's (here at 1 / (0.1 L_int)): the compiled loops on each path
     (CSR and stencil on the support, all unknowns) take the iterates of ``qp.apgd`` with the
     same lipschitz_start (``compiled=False``): same iterations, products (the redone steps
     counted), step; and they reach the fixed step's solution, with a longer step."""
@@ -242,6 +243,31 @@ def test_backtracking_step_takes_the_python_iterates_on_every_path(shape, yield_
         assert np.allclose(got.x, ref.x, rtol=0, atol=1e-12 * np.abs(ref.x).max())
     for a, b in zip(q_ref, q_fixed):
         assert np.allclose(a, b, rtol=0, atol=1e-8 * np.abs(b).max())
+
+
+@pytest.mark.parametrize("yield_set", ["box", "cone"])
+@pytest.mark.parametrize("shape", [(9, 7), (6, 5, 7)])
+def test_step_start_at_the_interior_eigenvalue_changes_only_the_3d_cone(shape, yield_set):
+    """friction_step_start = 1 starts the step at 1 / L_int: where the bound is L_int itself
+    (2D, the box) that is the fixed step bit for bit; the 3D cone's bound (8) is twice its L_int
+    (4), and there the step starts longer and the solve takes fewer iterations to the same
+    solution."""
+    from sandflow.solver.friction_cone import ConeFrictionProblem
+    fp, p, p_wall, q_p = _friction_case(shape, 4)
+    if yield_set == "cone":
+        fp = ConeFrictionProblem(fp.mask)
+    x0 = np.random.default_rng(5).standard_normal(fp.packing.size) * 0.1
+    kw = dict(tol=1e-10, max_iter=20000)
+    fixed, q_fixed = fp.solve(q_p, 0.5, p, p_wall, x0, step_start=2.0, **kw)
+    start, q_start = fp.solve(q_p, 0.5, p, p_wall, x0, step_start=1.0, **kw)
+    if yield_set == "cone" and len(shape) == 3:
+        assert fp.lipschitz == 2 * fp.lipschitz_interior
+        assert start.step > fixed.step and start.iterations < fixed.iterations
+        for a, b in zip(q_start, q_fixed):
+            assert np.allclose(a, b, rtol=0, atol=1e-7 * np.abs(b).max())
+    else:
+        assert fp.lipschitz == fp.lipschitz_interior
+        assert start.iterations == fixed.iterations and np.array_equal(start.x, fixed.x)
 
 
 def test_friction_step_bound_holds_on_traceless_stresses():

@@ -171,11 +171,12 @@ stencil on the support): 3D cone 40-49% loaded 3.4 vs 1.7-2.7, 3D box 59% 0.88 v
 57% 0.101 vs 0.087, 2D box 84% 0.077 vs 0.078, 89% 0.132 vs 0.144 (so 2D stops at 0.8)."""
 
 
-def start_step(lipschitz: float, step_start: float) -> float:
-    """The compiled FISTA's starting step inv_L0 for ``step_start`` (a fraction of the step
-    bound's curvature lipschitz): 1 / (step_start lipschitz) below 1, else 0 (no
-    backtracking: the fixed step 1 / lipschitz)."""
-    return 1.0 / (step_start * float(lipschitz)) if 0.0 < step_start < 1.0 else 0.0
+def start_step(lipschitz: float, lipschitz_start: float | None) -> float:
+    """The compiled FISTA's starting step inv_L0: 1 / lipschitz_start where that is below the
+    bound lipschitz (the step backtracks from there), else 0 (the fixed step 1 / lipschitz)."""
+    if lipschitz_start is None or not 0.0 < lipschitz_start < lipschitz:
+        return 0.0
+    return 1.0 / float(lipschitz_start)
 
 
 class SupportOperator:
@@ -206,19 +207,19 @@ class SupportOperator:
                                 np.ascontiguousarray(x, dtype=np.float64))
 
     def solve(self, b, m, n_triples, x0, *, tol, rtol=0.0, max_iter, lipschitz,
-              check_every=5, ball_k=0, flux_tol=0.0, step_start=1.0) -> QPResult:
+              check_every=5, ball_k=0, flux_tol=0.0, lipschitz_start=None) -> QPResult:
         """``qp.apgd`` on min 1/2 x^T A2_SS x + b^T x over the traceless box of bound m (its
         first 3 n_triples entries the diagonal triples; n_triples = 0: the box |x| <= m; with
         ball_k > 0 the cone's n_triples balls of ball_k components), step 1/lipschitz, as one
         compiled loop (``qp_kernels.apgd_csr``; same iterates; flux_tol: its flux stop;
-        step_start < 1: the step backtracks from 1 / (step_start lipschitz))."""
+        lipschitz_start < lipschitz: the step backtracks from 1 / lipschitz_start)."""
         x, it, matvecs, res, tol_used, flux_stop, step = apgd_csr(
             self.indptr, self.indices, self.data, np.ascontiguousarray(b, dtype=np.float64),
             np.ascontiguousarray(m, dtype=np.float64), int(n_triples),
             np.ascontiguousarray(x0, dtype=np.float64), 1.0 / float(lipschitz), tol=float(tol),
             rtol=float(rtol), max_iter=int(max_iter), check_every=int(check_every),
             ball_k=int(ball_k), flux_tol=float(flux_tol),
-            inv_L0=start_step(lipschitz, step_start))
+            inv_L0=start_step(lipschitz, lipschitz_start))
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used or flux_stop), flux_stop=bool(flux_stop),
                         step=float(step))
@@ -254,6 +255,9 @@ class FrictionProblem:
         # infinite one's), whose norm is no larger. Power iteration on 8^3, 16^3, 24^3 grids:
         # 15.52, 15.86, 15.94 (over all unknowns 19.4, 19.8, 19.9).
         self.lipschitz = 8.0 if d == 2 else 16.0
+        # the infinite grid's own largest eigenvalue, where ``solve``'s backtracking step starts
+        # at friction_step_start = 1 (the box's bound is that one: tight)
+        self.lipschitz_interior = self.lipschitz
         # Numba kernel for apply_A (only the open/closed distinction of the faces matters)
         self._kernel = friction_apply_2d if d == 2 else friction_apply_3d
         self._kernel_args = tuple(face_classes(mask))
@@ -421,7 +425,7 @@ class FrictionProblem:
 
     def solve(self, q_p, alpha, p_cell, p_wall, x0, *, tol, rtol=0.0, max_iter, coupled=None,
               support=True, compiled=True, phi=None, wall_mu=None, bounds_out=None,
-              flux_tol=0.0, step_start=1.0):
+              flux_tol=0.0, step_start=2.0):
         """Returns (QPResult, face flux q = q_p + D2 s) (without the coupling's share in q).
 
         coupled: optional rigid-body coupling term (``coupling.CoupledTerm``, kind "s"): its
@@ -440,7 +444,8 @@ class FrictionProblem:
         ``support_path``; "csr", "stencil" (the two support paths) or False (all unknowns)
         force one. flux_tol > 0 (``compiled`` only): stop also once the face flux moves by at
         most flux_tol (2-norm) from one residual check to the next (``qp_kernels.apgd_friction``).
-        step_start < 1: FISTA's step backtracks from 1 / (step_start lipschitz) (``qp.apgd``'s
+        step_start: FISTA's step starts at 1 / min(L, step_start lipschitz_interior) (L the
+        step bound, with the coupling term's norm added to both) and backtracks (``qp.apgd``'s
         lipschitz_start; ``SolverSettings.friction_step_start``).
         phi, wall_mu: see ``bounds``;
         bounds_out: a list that receives the bounds used."""
@@ -451,19 +456,21 @@ class FrictionProblem:
         if coupled is not None:
             m[coupled.inert] = 0.0
             lipschitz += coupled.norm_on(m > 0)
+        start = step_start * self.lipschitz_interior + (lipschitz - self.lipschitz)
+        lipschitz_start = start if start < lipschitz else None
         path = self.support_path(np.count_nonzero(m) / max(m.size, 1), coupled is not None,
                                  compiled) if support is True else (support or "all")
         if path != "all":
             res = self._solve_on_support(q_p, m, x0, tol=tol, rtol=rtol, max_iter=max_iter,
                                          coupled=coupled, lipschitz=lipschitz,
                                          csr=path == "csr", flux_tol=flux_tol,
-                                         step_start=step_start)
+                                         lipschitz_start=lipschitz_start)
         elif compiled:
             # the compiled loop (the same iterates as ``qp.apgd``'s; for the cone its product
             # composes three kernels, whose temporaries the loop allocates once)
             res = self.solve_coupled(self.div_adjoint(q_p), m, x0, tol=tol, rtol=rtol,
                                      max_iter=max_iter, coupled=coupled, lipschitz=lipschitz,
-                                     flux_tol=flux_tol, step_start=step_start)
+                                     flux_tol=flux_tol, lipschitz_start=lipschitz_start)
         else:
             if coupled is None:
                 apply = self.apply_A
@@ -472,14 +479,13 @@ class FrictionProblem:
                     return coupled.apply_into(v, self.apply_A(v))
             res = apgd(apply, self.div_adjoint(q_p), self.projector(m), x0, tol=tol, rtol=rtol,
                        max_iter=max_iter, lipschitz=lipschitz,
-                       lipschitz_start=(step_start * lipschitz if 0.0 < step_start < 1.0
-                                        else None))
+                       lipschitz_start=lipschitz_start)
         ds = self.div(res.x)
         return res, [a + b_ for a, b_ in zip(q_p, ds)]
 
     def solve_coupled(self, b, m, x0, *, tol, rtol=0.0, max_iter, coupled, check_every=5,
                       support=None, n_triples=None, lipschitz=None, flux_tol=0.0,
-                      step_start=1.0) -> QPResult:
+                      lipschitz_start=None) -> QPResult:
         """``qp.apgd`` on min 1/2 x^T (A2 + D^T E D) x + b^T x over all packed unknowns, feasible
         set of bound m (``projector(m)``: in 3D every cell's diagonal triple traceless), step
         1 / lipschitz (default self.lipschitz + coupled.norm; ``solve`` passes the tighter
@@ -521,7 +527,7 @@ class FrictionProblem:
             1.0 / lipschitz, tol=float(tol), rtol=float(rtol), max_iter=int(max_iter),
             check_every=int(check_every), var=var, n_full=n_full, ball_k=self.ball_k,
             interior=self._cone_interior, n_box=self._n_box, flux_tol=float(flux_tol),
-            inv_L0=start_step(lipschitz, step_start))
+            inv_L0=start_step(lipschitz, lipschitz_start))
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used or flux_stop), flux_stop=bool(flux_stop),
                         step=float(step))
@@ -541,7 +547,8 @@ class FrictionProblem:
         return "stencil" if loaded <= STENCIL_SUPPORT_MAX[dim] else "all"
 
     def _solve_on_support(self, q_p, m, x0, *, tol, rtol=0.0, max_iter, coupled=None,
-                          lipschitz=None, csr=True, flux_tol=0.0, step_start=1.0) -> QPResult:
+                          lipschitz=None, csr=True, flux_tol=0.0,
+                          lipschitz_start=None) -> QPResult:
         """The QP over the unknowns of positive bound only (without ``coupled`` and with
         ``csr``: by ``SupportOperator``, b_S = G_S^T q_p); the others are 0. The diagonal
         triples keep their three-block layout (a cell's three entries share one bound, so they
@@ -569,13 +576,13 @@ class FrictionProblem:
                                              for f in q_p]))
             res = op.solve(b_s, m_s, n_triples, x0_s, tol=tol, rtol=rtol, max_iter=max_iter,
                            lipschitz=self.lipschitz, ball_k=self.ball_k, flux_tol=flux_tol,
-                           step_start=step_start)
+                           lipschitz_start=lipschitz_start)
         else:
             b_s = np.ascontiguousarray(self.div_adjoint(q_p)[support])
             res = self.solve_coupled(b_s, m_s, x0_s, tol=tol,
                                      rtol=rtol, max_iter=max_iter, coupled=coupled,
                                      support=support, n_triples=n_triples, lipschitz=lipschitz,
-                                     flux_tol=flux_tol, step_start=step_start)
+                                     flux_tol=flux_tol, lipschitz_start=lipschitz_start)
         x[support] = res.x
         return QPResult(x=x, iterations=res.iterations, matvecs=res.matvecs,
                         residual=res.residual, converged=res.converged, flux_stop=res.flux_stop,

@@ -137,6 +137,9 @@ class ConeFrictionProblem(FrictionProblem):
                                + [grid.edge_shape(a, b) for a, b in grid.edge_pairs])
         self.ball_k = self.k
         self.lipschitz = 4.0 if d == 2 else 8.0       # module docstring, tested
+        # on the infinite grid the 4-cell mean to the edges kills the shears at k = pi: 4 in 3D
+        # too (docs/method.md, "Friction step bound"); walls and solids raise it, up to 6.7
+        self.lipschitz_interior = 4.0
         self.interior = interior_edges(mask)
         self._cone_interior = np.ascontiguousarray(
             np.concatenate([e.ravel() for e in self.interior]).astype(np.int8))
