@@ -28,7 +28,8 @@ collapse_3d_128) unless --cases is given.
 The machine may be shared: compare alternatives within one run, and read `loadavg_1min` in
 the record. --yield cone box runs every case with both friction yield sets, one after the
 other (issue 13: the cone against the box in the same run); --pressure-solver mprgp multigrid
-likewise with both pressure solvers (issue 14).
+likewise with both pressure solvers (issue 14); --friction-step-start 2 1 with the friction
+FISTA's fixed step and the backtracking one started at the operator's interior eigenvalue.
 """
 from __future__ import annotations
 
@@ -71,26 +72,31 @@ CASES = {
 
 
 def scene_data(name: str, yield_set: str | None = None,
-               pressure_solver: str | None = None) -> dict:
+               pressure_solver: str | None = None,
+               friction_step_start: float | None = None) -> dict:
     data = {"time": {"end": 100.0}, **json.loads(json.dumps(CASES[name]))}
     if yield_set is not None:
         data["material"]["yield"] = yield_set
     if pressure_solver is not None:
         data.setdefault("solver", {})["pressure_solver"] = pressure_solver
+    if friction_step_start is not None:
+        data.setdefault("solver", {})["friction_step_start"] = friction_step_start
     return data
 
 
 def run_case(name: str, steps: int, warmup: int, budget: float | None,
-             yield_set: str | None = None, pressure_solver: str | None = None) -> dict:
+             yield_set: str | None = None, pressure_solver: str | None = None,
+             friction_step_start: float | None = None) -> dict:
     """Build and time one case in this process (``yield_set``: the scenes' [material] yield,
-    ``pressure_solver`` their [solver] pressure_solver; default the simulator's)."""
+    ``pressure_solver`` and ``friction_step_start`` their [solver] settings; default the
+    simulator's)."""
     import numpy as np
 
     from sandflow.scene import parse_scene
 
     from sandflow.simulation import build
 
-    data = scene_data(name, yield_set, pressure_solver)
+    data = scene_data(name, yield_set, pressure_solver, friction_step_start)
     compile_s = C.compile_warmup(len(data["domain"]["size"]), bool(data.get("body")))
     rss0 = C.rss_bytes()
     t0 = time.perf_counter()
@@ -99,6 +105,7 @@ def run_case(name: str, steps: int, warmup: int, budget: float | None,
     h = model.grid.cell_size
     rec = {"case": name, "yield": model.material.yield_set,
            "pressure_solver": str(model.settings.pressure_solver),
+           "friction_step_start": model.settings.friction_step_start,
            "dim": model.grid.dim, "grid": list(model.grid.shape),
            "cells": int(np.prod(model.grid.shape)), "cell_size": h,
            "particles": state.count, "bodies": len(state.bodies),
@@ -119,7 +126,8 @@ def report(rec: dict) -> str:
     g = "x".join(str(n) for n in rec["grid"])
     warm = ", ".join(f"{w:.2f}" for w in rec["warmup_step_seconds"])
     lines = [f"{rec['case']} (yield {rec.get('yield', 'box')}, pressure "
-             f"{rec.get('pressure_solver', 'mprgp')}): grid {g} "
+             f"{rec.get('pressure_solver', 'mprgp')}, friction step start "
+             f"{rec.get('friction_step_start', 2.0):g}): grid {g} "
              f"(h = {rec['cell_size'] * 1000:g} mm), "
              f"{rec['particles']} particles, {rec['bodies']} bodies",
              f"  warm-up (not timed): compile/cache load on a tiny scene "
@@ -166,6 +174,9 @@ def main(argv=None):
                     choices=("mprgp", "multigrid"),
                     help="run each case with these [solver] pressure_solver values, one after "
                     "the other (default: the simulator's default)")
+    ap.add_argument("--friction-step-start", dest="friction_step_starts", nargs="+", type=float,
+                    help="run each case with these [solver] friction_step_start values, one "
+                    "after the other (default: the simulator's default)")
     ap.add_argument("--worker", metavar="NAME", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     steps = args.steps if args.steps is not None else (2 if args.quick else 5)
@@ -174,7 +185,8 @@ def main(argv=None):
     if args.worker:
         rec = run_case(args.worker, steps, warmup, args.budget,
                        args.yield_sets[0] if args.yield_sets else None,
-                       args.pressure_solvers[0] if args.pressure_solvers else None)
+                       args.pressure_solvers[0] if args.pressure_solvers else None,
+                       args.friction_step_starts[0] if args.friction_step_starts else None)
         print("RESULT " + json.dumps(rec), flush=True)
         return 0
     if args.list:
@@ -188,15 +200,18 @@ def main(argv=None):
     print(f"{steps} timed steps after {warmup} warm-up step(s) per case; budget "
           f"{args.budget:g} s per case\n", flush=True)
     failed = 0
-    runs = [(name, y, ps) for name in cases for y in (args.yield_sets or [None])
-            for ps in (args.pressure_solvers or [None])]
-    for name, yield_set, pressure_solver in runs:
+    runs = [(name, y, ps, fs) for name in cases for y in (args.yield_sets or [None])
+            for ps in (args.pressure_solvers or [None])
+            for fs in (args.friction_step_starts or [None])]
+    for name, yield_set, pressure_solver, step_start in runs:
         cmd = [sys.executable, __file__, "--worker", name, "--steps", str(steps),
                "--warmup", str(warmup), "--budget", str(args.budget)]
         if yield_set is not None:
             cmd += ["--yield", yield_set]
         if pressure_solver is not None:
             cmd += ["--pressure-solver", pressure_solver]
+        if step_start is not None:
+            cmd += ["--friction-step-start", repr(step_start)]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
         lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]

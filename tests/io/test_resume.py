@@ -337,3 +337,8 @@ def test_a_run_recorded_before_a_default_changed_resumes_as_it_ran_unless_told_o
     assert as_it_ran(scene, {"solver": {}}).settings.pressure_solver == PressureSolver.MPRGP
     kept = as_it_ran(scene, {"solver": {"pressure_solver": "multigrid"}})
     assert kept.settings.pressure_solver == PressureSolver.MULTIGRID
+    # the friction step: runs recorded before friction_step_start took the fixed step (2)
+    assert scene.settings.friction_step_start == 1.0
+    assert as_it_ran(scene, {"solver": {}}).settings.friction_step_start == 2.0
+    kept = as_it_ran(scene, {"solver": {"friction_step_start": 1.0}})
+    assert kept.settings.friction_step_start == 1.0

@@ -169,16 +169,17 @@ class SolverSettings:
     staggered loop's own change is the accuracy the step has anyway, and at rest it is small,
     so resting sand keeps the friction_tol stop. 0 turns it off: the KKT residual alone. 0.05
     cuts 3D friction iterations by 18-34% (side by side in docs/method.md) [-]."""
-    friction_step_start: float = 2.0
+    friction_step_start: float = 1.0
     """Where the friction solver's FISTA step starts, as a multiple of the friction operator's
     largest eigenvalue on the infinite grid, L_int (the cone's 4 in 2D and 3D, the box's 8 /
     16): the step starts at 1 / min(L, friction_step_start L_int), L the proven bound (the
     cone's 4 / 8, the box's 8 / 16; with bodies the coupling term's norm is added to both),
     and a step d that fails the descent-lemma test d.A d <= d.d / step is redone with the step
     divided by 1.5, never below 1 / L (``qp.apgd``'s lipschitz_start), afresh in each solve.
-    2 (or more) keeps the fixed step 1 / L everywhere; 1 starts the 3D cone at L_int = 4, half
-    its bound, which walls and solids raise to 4.8-6.7 (docs/method.md, "Friction step
-    bound"), and changes nothing where the bound is L_int itself [-]."""
+    2 (or more) keeps the fixed step 1 / L everywhere (what runs did before this setting);
+    1 (default) starts the 3D cone at L_int = 4, half its bound, which walls and solids raise
+    to 4.8-6.7, and changes nothing where the bound is L_int itself (2D, the box): 28% fewer
+    3D friction iterations, validated side by side (docs/method.md, "Friction step bound") [-]."""
     max_qp_iterations: int = 3000
     """Cap on the iterations of each QP solve [iterations]."""
     staggered_iterations: int = 3

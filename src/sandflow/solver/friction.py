@@ -425,7 +425,7 @@ class FrictionProblem:
 
     def solve(self, q_p, alpha, p_cell, p_wall, x0, *, tol, rtol=0.0, max_iter, coupled=None,
               support=True, compiled=True, phi=None, wall_mu=None, bounds_out=None,
-              flux_tol=0.0, step_start=2.0):
+              flux_tol=0.0, step_start=1.0):
         """Returns (QPResult, face flux q = q_p + D2 s) (without the coupling's share in q).
 
         coupled: optional rigid-body coupling term (``coupling.CoupledTerm``, kind "s"): its
