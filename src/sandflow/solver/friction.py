@@ -171,12 +171,10 @@ stencil on the support): 3D cone 40-49% loaded 3.4 vs 1.7-2.7, 3D box 59% 0.88 v
 57% 0.101 vs 0.087, 2D box 84% 0.077 vs 0.078, 89% 0.132 vs 0.144 (so 2D stops at 0.8)."""
 
 
-def start_step(lipschitz: float, lipschitz_start: float | None) -> float:
-    """The compiled FISTA's starting step inv_L0: 1 / lipschitz_start where that is below the
-    bound lipschitz (the step backtracks from there), else 0 (the fixed step 1 / lipschitz)."""
-    if lipschitz_start is None or not 0.0 < lipschitz_start < lipschitz:
-        return 0.0
-    return 1.0 / float(lipschitz_start)
+def start_step(lipschitz_start: float | None) -> float:
+    """The compiled FISTA's starting step inv_L0: 1 / lipschitz_start, or 0 for None (the fixed
+    step; the loop also keeps it where inv_L0 is not above 1 / the bound)."""
+    return 0.0 if lipschitz_start is None else 1.0 / float(lipschitz_start)
 
 
 class SupportOperator:
@@ -219,7 +217,7 @@ class SupportOperator:
             np.ascontiguousarray(x0, dtype=np.float64), 1.0 / float(lipschitz), tol=float(tol),
             rtol=float(rtol), max_iter=int(max_iter), check_every=int(check_every),
             ball_k=int(ball_k), flux_tol=float(flux_tol),
-            inv_L0=start_step(lipschitz, lipschitz_start))
+            inv_L0=start_step(lipschitz_start))
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used or flux_stop), flux_stop=bool(flux_stop),
                         step=float(step))
@@ -527,7 +525,7 @@ class FrictionProblem:
             1.0 / lipschitz, tol=float(tol), rtol=float(rtol), max_iter=int(max_iter),
             check_every=int(check_every), var=var, n_full=n_full, ball_k=self.ball_k,
             interior=self._cone_interior, n_box=self._n_box, flux_tol=float(flux_tol),
-            inv_L0=start_step(lipschitz, lipschitz_start))
+            inv_L0=start_step(lipschitz_start))
         return QPResult(x=x, iterations=int(it), matvecs=int(matvecs), residual=float(res),
                         converged=bool(res <= tol_used or flux_stop), flux_stop=bool(flux_stop),
                         step=float(step))

@@ -447,6 +447,7 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, n_bo
     x_check = x.copy() if track else np.empty(0)
     Ax_check = Ax.copy() if track else np.empty(0)
     flux_stop = False
+    backtrack = inv_L0 > inv_L
     step = max(inv_L, inv_L0)
     redone = 0
     dot = 0.0
@@ -461,14 +462,14 @@ def apgd_friction(indptr, indices, data, shape, c0, c1, c2, cone, interior, n_bo
                 traceless_gradient_step(y, Ay, b, step, m, n_triples, xn)
             Axn = _friction_operator(xn, Axn, indptr, indices, data, shape, c0, c1, c2, cone,
                                      interior, work, coupled, cp, var, full, afull)
-            if inv_L0 <= inv_L:
+            if not backtrack:
                 break
             dot, dAd, dd = fista_step_terms(x, xn, y, Axn, Ay)
             if dAd * step <= dd or step <= inv_L:
                 break
             step = max(step / BACKTRACK, inv_L)
             redone += 1
-        if inv_L0 > inv_L:
+        if backtrack:
             t = fista_extrapolate(x, Ax, xn, Axn, y, Ay, t, dot)
         else:
             t = fista_momentum(x, Ax, xn, Axn, y, Ay, t)
@@ -511,7 +512,8 @@ def apgd_csr(indptr, indices, data, b, m, n_triples, x0, inv_L, *, tol, rtol, ma
     """``apgd_friction`` for A = G^T G (G in CSR form: indptr, indices, data)
     without coupling: ``qp.apgd``'s iterates over the traceless-box set of bound m (ball_k > 0:
     the ball set of n_triples balls). Returns (x, iterations, matvecs, residual, the tolerance
-    used, stopped on the flux: ``flux_tol``, the final step: ``inv_L0``)."""
+    used, stopped on the flux: ``flux_tol``, the last step taken: where ``inv_L0``'s
+    backtracking ended)."""
     return apgd_friction(indptr, indices, data, *_NO_GRID, *_NOT_CONE, False, NO_COUPLING,
                          *_ALL, b, m, n_triples, int(ball_k), x0, inv_L, tol, rtol, max_iter,
                          check_every, float(flux_tol), float(inv_L0))
@@ -526,7 +528,7 @@ def apgd_stencil(shape, c0, c1, c2, coupled, cp, b, m, n_triples, x0, inv_L, *, 
     fixed at 0). With ``interior`` (the edges' flags) the cone yield set's stencil (n_box: the
     size of the box layout it composes) and, with ball_k > 0, its ball set. Returns (x,
     iterations, matvecs, residual, the tolerance used, stopped on the flux: ``flux_tol``, the
-    final step: ``inv_L0``)."""
+    last step taken: where ``inv_L0``'s backtracking ended)."""
     sub = _ALL if var is None else (np.ascontiguousarray(var, dtype=np.int64), np.zeros(n_full))
     cone = _NOT_CONE if interior is None else (
         True, np.ascontiguousarray(interior, dtype=np.int8), int(n_box))
