@@ -42,9 +42,10 @@ def _flank_angle_profile(x, heights, lo=0.2, hi=0.8):
     return float(np.mean(angles)) if angles else 0.0
 
 
-def _release(alpha, end=1.5, yield_set=None):
-    """validation/scenes/repose_2d.toml with PIC: a 0.4 m x 0.15 m block released mid-floor."""
-    model, state = make((1.6, 0.3), H, [{"shape": "box", "min": [0.6, 0.0], "max": [1.0, 0.15]}],
+def _release(alpha, end=1.5, yield_set=None, h=H):
+    """validation/scenes/repose_2d.toml with PIC: a 0.4 m x 0.15 m block released mid-floor
+    (15 cells tall at the default h = 1 cm)."""
+    model, state = make((1.6, 0.3), h, [{"shape": "box", "min": [0.6, 0.0], "max": [1.0, 0.15]}],
                         alpha=alpha, solver={"flip_ratio": 0.0}, yield_set=yield_set)
     run_to(model, state, end)
     return model, state
@@ -62,19 +63,29 @@ def test_box_pile_angle_of_released_block(alpha, band):
 
 def test_cone_released_piles_steepen_with_alpha_and_stand_in_the_cone_band():
     """The cone (default): released piles steepen with alpha over 0.3-1.0, no saturation (the
-    box levels off at 29-31 deg), and at alpha = 0.3 / 0.5 stand between atan(mu) - 1 deg and
-    asin(mu), mu = sqrt(3/2) alpha. Measured (seed 0, 1.5 s): 21.3 / 33.8 / 34.0 / 50.5 deg
-    (bands 20.2-21.6 / 31.5-37.8 / 40.6-59.0 / 50.8-90): alpha = 0.7 barely rises over 0.5 and
-    stops 6.6 deg short of atan(mu) (a released 15-cell block; docs/method.md, Known
-    limitations), alpha = 1.0 stands 16 deg above 0.5."""
+    box levels off at 29-31 deg), and stand between atan(mu) - 1 deg and asin(mu), mu =
+    sqrt(3/2) alpha, at alpha = 0.3 (h = 1 cm) and 0.5 (h = 1 and 0.5 cm).
+
+    The rise is asserted at h = 0.5 cm (a 30-cell block), by more than 2 deg per step of alpha:
+    at h = 1 cm the alpha = 0.7 block is under-resolved and stands within the scatter of alpha
+    = 0.5 (33.4-34.7 against 33.8-34.0 deg over seeds and solver variants: a coin flip under
+    rounding-level changes; docs/method.md, Known limitations). Measured at h = 0.5 cm (PIC,
+    1.5 s; seeds 0-3, and seed 0 with max_dt 1 / 2 / 4 ms, 5 staggered passes or
+    friction_step_start 0.5): alpha 0.3 19.2-19.9, 0.5 32.0-32.8, 0.7 35.8-37.1, 1.0 45.2-72.3
+    deg (it only partly fails, the fit is noisy); alpha 0.7 above 0.5 by 3.6-4.5 deg in each
+    run; at h = 1 cm alpha 0.3 21.4-21.5 (max_dt 4 ms 22.0; bands 20.2-21.6 / 31.5-37.8 /
+    40.6-59.0 / 50.8-90). alpha = 0.7 stays below atan(mu) at both (36 deg at 0.5 cm; 42 at
+    0.25 cm, validation repose_resolution), and alpha = 0.3 at 0.5 cm goes 1 deg below atan(mu)
+    (the block collapses as a flow)."""
     alphas = (0.3, 0.5, 0.7, 1.0)
-    angles = [_flank_angle(*_release(a)) for a in alphas]
-    assert all(b > a for a, b in zip(angles, angles[1:])), angles
-    assert angles[-1] > angles[1] + 10.0, angles
-    for a, angle in zip(alphas[:2], angles):
+    fine = [_flank_angle(*_release(a, h=H / 2)) for a in alphas]
+    assert all(b > a + 2.0 for a, b in zip(fine, fine[1:])), fine
+    assert fine[-1] > fine[1] + 10.0, fine
+    coarse = [_flank_angle(*_release(a)) for a in alphas[:2]]
+    for a, angle in [(0.3, coarse[0]), (0.5, coarse[1]), (0.5, fine[1])]:
         mu = math.sqrt(1.5) * a
         assert math.degrees(math.atan(mu)) - 1.0 <= angle <= math.degrees(math.asin(mu)), \
-            (a, angle)
+            (a, angle, fine, coarse)
 
 
 def test_friction_angle_pic_gives_the_requested_pile():
