@@ -267,7 +267,8 @@ def _parse_solver(sol: dict) -> SolverSettings:
                                         low_open=key not in ("flip_ratio", "staggered_inner_reduction",
                                                                "pressure_overfill",
                                                                "flip_loose_phi",
-                                                               "friction_flux_stop")))
+                                                               "friction_flux_stop",
+                                                               "friction_inner_tol")))
     return SolverSettings(**kwargs)
 
 

@@ -342,3 +342,11 @@ def test_a_run_recorded_before_a_default_changed_resumes_as_it_ran_unless_told_o
     assert as_it_ran(scene, {"solver": {}}).settings.friction_step_start == 2.0
     kept = as_it_ran(scene, {"solver": {"friction_step_start": 1.0}})
     assert kept.settings.friction_step_start == 1.0
+    # the inexact passes' friction floor and the V-cycle's sweeps: runs recorded before them had
+    # no floor and one sweep
+    old_run = as_it_ran(scene, {"solver": {}}).settings
+    assert (old_run.friction_inner_tol, old_run.pressure_mg_sweeps) == (0.0, 1)
+    kept = as_it_ran(scene, {"solver": {"friction_inner_tol": scene.settings.friction_inner_tol,
+                                        "pressure_mg_sweeps": scene.settings.pressure_mg_sweeps}})
+    assert kept.settings.friction_inner_tol == scene.settings.friction_inner_tol
+    assert kept.settings.pressure_mg_sweeps == scene.settings.pressure_mg_sweeps

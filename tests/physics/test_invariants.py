@@ -110,15 +110,17 @@ def test_active_region_gives_the_whole_domain_solution(dim):
     """Working on the box around the sand changes nothing but the cost.
 
     The QPs are solved to the full tolerances in every staggered pass here: with the default
-    inexact passes (``staggered_inner_reduction``) the two runs take different solver paths, which
-    agree only to the inner tolerance (measured: pressure 0.5% of its maximum apart)."""
+    inexact passes (``staggered_inner_reduction``, ``friction_inner_tol``) the two runs take
+    different solver paths, which agree only to the inner tolerance (measured: pressure 0.5%
+    of its maximum apart)."""
     size = [0.6, 0.3] if dim == 2 else [0.5, 0.5, 0.2]
     hi = [0.3, 0.12] if dim == 2 else [0.16, 0.16, 0.1]
     lo = [0.2, 0.0] if dim == 2 else [0.08, 0.08, 0.0]
     states, cells, pressures = [], [], []
     for active in (False, True):
         model, state = make(size, 0.02, [{"shape": "box", "min": lo, "max": hi}],
-                            solver={"active_region": active, "staggered_inner_reduction": 0.0})
+                            solver={"active_region": active, "staggered_inner_reduction": 0.0,
+                                    "friction_inner_tol": 0.0})
         stats = run_to(model, state, 0.08)
         states.append(state)
         cells.append(max(st.region_cells for st in stats))

@@ -489,3 +489,31 @@ def test_compiled_div_and_its_adjoint_give_the_numpy_operators_values():
                 assert np.array_equal(want, got)
             faces = [rng.standard_normal(mask.grid.face_shape(a)) for a in range(mask.grid.dim)]
             assert np.array_equal(problem.div_adjoint_reference(faces), problem.div_adjoint(faces))
+
+
+@pytest.mark.parametrize("inner_tol", [0.0, 1e-3])
+def test_the_staggered_passes_before_the_last_stop_at_friction_inner_tol(inner_tol, monkeypatch):
+    """``friction_inner_tol`` is a floor on the friction tolerance of the staggered passes before
+    the last (max(friction_tol, friction_inner_tol), with the relative reduction as before); the
+    last pass keeps friction_tol and ends at it."""
+    import sandflow.solver.friction as friction
+    from sandflow.simulation import advance
+    from tests.physics.helpers import make
+    calls = []
+    solve = friction.FrictionProblem.solve
+
+    def recorded(self, *a, **kw):
+        out = solve(self, *a, **kw)
+        calls.append((kw["tol"], kw["rtol"], out[0].residual, out[0].iterations))
+        return out
+    monkeypatch.setattr(friction.FrictionProblem, "solve", recorded)
+    model, state = make((0.4, 0.2), 0.02, [{"shape": "box", "min": [0.1, 0.0], "max": [0.3, 0.12]}],
+                        solver={"friction_inner_tol": inner_tol}, end=0.1)
+    ftol = model.settings.friction_tol
+    for stats in advance(model, state, 0.1):
+        step_calls, calls[:] = calls[:stats.staggered_iterations], calls[stats.staggered_iterations:]
+        assert len(step_calls) == stats.staggered_iterations
+        *inner, last = step_calls
+        assert last[:2] == (ftol, 0.0) and last[2] <= ftol
+        for tol, rtol, residual, _ in inner:
+            assert tol == max(ftol, inner_tol) and rtol == model.settings.staggered_inner_reduction

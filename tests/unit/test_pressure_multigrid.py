@@ -102,7 +102,8 @@ def test_each_coarse_level_is_the_galerkin_product(shape):
 
 
 @pytest.mark.parametrize("shape", SHAPES, ids=str)
-def test_the_vcycle_is_symmetric_and_positive_on_the_free_cells(shape):
+@pytest.mark.parametrize("sweeps", [1, 2])
+def test_the_vcycle_is_symmetric_and_positive_on_the_free_cells(shape, sweeps):
     prob, rng = _problem(shape, True, seed=5)
     free = _free_set(prob, rng)
     mg, h = _levels(prob, free)
@@ -113,7 +114,7 @@ def test_the_vcycle_is_symmetric_and_positive_on_the_free_cells(shape):
         r[idx] = r_cells
         x = np.zeros_like(r)
         pmg.vcycle(h.dims, h.offsets, h.weights, h.diag, h.coarse_idx, h.coarse_inv, r, x,
-                   np.zeros_like(r), pmg.OVER, pmg.SWEEPS)
+                   np.zeros_like(r), pmg.OVER, sweeps)
         return x[idx]
 
     B = np.column_stack([apply(e) for e in np.eye(idx.size)])
@@ -129,17 +130,18 @@ def test_the_vcycle_is_symmetric_and_positive_on_the_free_cells(shape):
 
 @pytest.mark.parametrize("shape", SHAPES, ids=str)
 @pytest.mark.parametrize("walls", [True, False], ids=["walls", "neumann"])
-def test_the_solve_reaches_the_qp_solution(shape, walls):
+@pytest.mark.parametrize("sweeps", [1, 2])
+def test_the_solve_reaches_the_qp_solution(shape, walls, sweeps):
     """On a random over-filled phi the multigrid route (``PressureProblem.solve`` with
-    multigrid) meets the KKT conditions to the tolerance and reaches the objective of plain
-    MPRGP solved tightly."""
+    multigrid, its V-cycle smoothed by 1 or 2 sweeps: ``pressure_mg_sweeps``) meets the KKT
+    conditions to the tolerance and reaches the objective of plain MPRGP solved tightly."""
     prob, rng = _problem(shape, walls, seed=11)
     grid = prob.mask.grid
     phi = np.where(prob.mask.solid, 0.0, rng.uniform(0.3, 1.4, grid.shape))
     q = [rng.standard_normal(grid.face_shape(a)) * 0.05 for a in range(grid.dim)]
     x0 = np.zeros(prob.packing.size)
     tol = 1e-7
-    res_mg, _ = prob.solve(phi, q, x0, tol=tol, max_iter=5000, multigrid=True)
+    res_mg, _ = prob.solve(phi, q, x0, tol=tol, max_iter=5000, multigrid=True, mg_sweeps=sweeps)
     res_ref, _ = prob.solve(phi, q, x0, tol=1e-11, max_iter=20000)
     assert res_mg.converged and res_mg.residual <= tol
     b = prob.rhs(phi, q)
@@ -164,3 +166,8 @@ def test_the_scene_file_chooses_the_pressure_solver():
     assert parse_scene(base).settings.pressure_solver == PressureSolver.MULTIGRID
     chosen = parse_scene({**base, "solver": {"pressure_solver": "mprgp"}})
     assert chosen.settings.pressure_solver == PressureSolver.MPRGP
+    assert parse_scene(base).settings.pressure_mg_sweeps == 1
+    assert parse_scene({**base, "solver": {"pressure_mg_sweeps": 2}}).settings.pressure_mg_sweeps == 2
+    from sandflow.scene import SceneError
+    with pytest.raises(SceneError, match="pressure_mg_sweeps"):
+        parse_scene({**base, "solver": {"pressure_mg_sweeps": 0}})

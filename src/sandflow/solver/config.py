@@ -162,6 +162,10 @@ class SolverSettings:
     preconditioner). "mprgp": MPRGP warm-started with the previous pass's pressure (the only
     solver before issue 14's multigrid). The density correction's QP keeps MPRGP
     (docs/method.md, "Multigrid for the pressure")."""
+    pressure_mg_sweeps: int = 1
+    """Red-black Gauss-Seidel sweeps before and after each coarse correction of the pressure
+    multigrid's V-cycle (``pressure_solver = "multigrid"``) [sweeps]. More sweeps: fewer CG
+    iterations, each dearer; the stopping rule is the same pressure_tol."""
     friction_flux_stop: float = 0.0
     """The last staggered pass's friction QP stops also once its face flux moves, from one
     residual check to the next (5 iterations), by at most this fraction of what the staggered
@@ -180,6 +184,13 @@ class SolverSettings:
     1 (default) starts the 3D cone at L_int = 4, half its bound, which walls and solids raise
     to 4.8-6.7, and changes nothing where the bound is L_int itself (2D, the box): 28% fewer
     3D friction iterations, validated side by side (docs/method.md, "Friction step bound") [-]."""
+    friction_inner_tol: float = 0.0
+    """A floor on the friction QP's tolerance in the staggered passes before the last: each stops
+    once its KKT residual is below max(friction_tol, friction_inner_tol, staggered_inner_reduction
+    x its residual at the warm start) (same norm and units as friction_tol). Those passes only
+    need the staggered iteration's own accuracy, and with a good warm start the relative
+    reduction alone drives them to about 2 friction_tol. 0 (default): no floor, what runs did
+    before this setting [-]."""
     max_qp_iterations: int = 3000
     """Cap on the iterations of each QP solve [iterations]."""
     staggered_iterations: int = 3

@@ -163,16 +163,16 @@ class PressureProblem:
         return QPResult(x=self._full(res.x), iterations=res.iterations, matvecs=res.matvecs,
                         residual=res.residual, converged=res.converged)
 
-    def solve_multigrid(self, b, x0, *, tol, rtol=0.0, max_iter) -> QPResult:
+    def solve_multigrid(self, b, x0, *, tol, rtol=0.0, max_iter, sweeps=1) -> QPResult:
         """``solve_compiled`` (no coupling) warm-started by the active-set multigrid solve
         (``pressure_multigrid.ActiveSetMultigrid``, its conjugate gradients stopped at half the
         tolerance): MPRGP then stops on the same KKT residual, max(tol, rtol * the residual at
         x0). The result's iterations and matvecs count both solvers' (a multigrid CG iteration
-        is one product and one V-cycle)."""
+        is one product and one V-cycle; sweeps: the V-cycle's smoothing sweeps)."""
         if self._multigrid is None:
             self._multigrid = ActiveSetMultigrid(self)
         mg = self._multigrid
-        x_mg, tol_used = mg.solve(b, x0, tol=tol, rtol=rtol)
+        x_mg, tol_used = mg.solve(b, x0, tol=tol, rtol=rtol, sweeps=sweeps)
         res = self.solve_compiled(b, x_mg, tol=tol_used, max_iter=max_iter)
         return QPResult(x=res.x, iterations=res.iterations + mg.stats["cg_iterations"],
                         matvecs=res.matvecs + mg.stats["products"], residual=res.residual,
@@ -204,17 +204,19 @@ class PressureProblem:
         return c
 
     def solve(self, phi, q_known, x0, *, tol, rtol=0.0, max_iter, coupled=None,
-              multigrid=False):
+              multigrid=False, mg_sweeps=1):
         """Returns (QPResult, total face flux q = q_known - (1 + E) D1 p).
 
         coupled: optional rigid-body coupling term (``coupling.CoupledTerm``, kind "p"): its
         D1^T E D1 is added to A1 by a fused kernel, and the step bound is norm_A + coupled.norm,
         an upper bound of lambda_max(A1) (proved in ``CoupledTerm``). rtol: relative tolerance
         of an inexact solve (see ``qp``). multigrid: warm-start MPRGP with the active-set
-        multigrid solve (``solve_multigrid``; without a coupling term, in 2D and 3D)."""
+        multigrid solve (``solve_multigrid``, its V-cycle smoothed by ``mg_sweeps`` sweeps;
+        without a coupling term, in 2D and 3D)."""
         b = self.rhs(phi, q_known)
         if multigrid and coupled is None and self._kernel is not None:
-            res = self.solve_multigrid(b, x0, tol=tol, rtol=rtol, max_iter=max_iter)
+            res = self.solve_multigrid(b, x0, tol=tol, rtol=rtol, max_iter=max_iter,
+                                       sweeps=mg_sweeps)
         elif self._kernel is not None:
             res = self.solve_compiled(b, x0, tol=tol, rtol=rtol, max_iter=max_iter,
                                       coupled=coupled)

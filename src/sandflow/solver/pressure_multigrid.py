@@ -43,7 +43,8 @@ COARSEST = 64
 OVER = 1.6
 """Scale of the coarse-grid correction (B S's spectrum 1.3-1.8 wide on the unit tests' grids)."""
 SWEEPS = 1
-"""Red-black Gauss-Seidel sweeps before and after each coarse correction."""
+"""Red-black Gauss-Seidel sweeps before and after each coarse correction, by default
+(``SolverSettings.pressure_mg_sweeps``)."""
 
 
 # ------------------------------------------------------------------------------------------
@@ -490,10 +491,11 @@ class ActiveSetMultigrid:
         g += b
         return g
 
-    def solve(self, b, x0, *, tol: float, rtol: float = 0.0):
+    def solve(self, b, x0, *, tol: float, rtol: float = 0.0, sweeps: int = SWEEPS):
         """(a warm start for MPRGP: the active-set iterate, packed, >= 0 and 0 on the fixed
         entries; the tolerance max(tol, rtol * the KKT residual at x0)). The conjugate
-        gradients stop at half that tolerance."""
+        gradients stop at half that tolerance; their V-cycle smooths by ``sweeps`` red-black
+        Gauss-Seidel sweeps before and after each coarse correction."""
         h, (shape_flat, c0, c1, c2, walls) = self.hierarchy, self.flat
         b = np.ascontiguousarray(b, dtype=np.float64)
         x = np.where(self.variable, np.maximum(np.asarray(x0, dtype=np.float64), 0.0), 0.0)
@@ -511,7 +513,7 @@ class ActiveSetMultigrid:
             its, res, prods = pcg_free(shape_flat, c0, c1, c2, walls, free, b, x, cg_tol,
                                        self.max_cg, self.n_cells, self.wall_cell, h.dims,
                                        h.offsets, h.weights, h.diag, h.cell_index,
-                                       h.coarse_idx, h.coarse_inv, h.r, h.x, h.tmp, OVER, SWEEPS)
+                                       h.coarse_idx, h.coarse_inv, h.r, h.x, h.tmp, OVER, sweeps)
             cg_its += its
             products += prods + 1
             g = self.gradient(x, b)

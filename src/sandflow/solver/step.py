@@ -419,7 +419,8 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
     change_2 = None         # the last staggered pass's flux change, 2-norm (friction_flux_stop)
     # inexact staggered passes: before the last pass the QPs need only be as accurate as the
     # staggered iteration itself, so each stops once it has cut its KKT residual by the factor
-    # staggered_inner_reduction (or reached its tolerance); the last pass (cap reached, or the
+    # staggered_inner_reduction (or reached its tolerance, for friction at least
+    # friction_inner_tol); the last pass (cap reached, or the
     # flux change below staggered_tol after a pass) is solved to the full tolerances
     final = s.staggered_iterations <= 1 or alpha == 0
     for it in range(s.staggered_iterations):
@@ -433,7 +434,8 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
             q_p = coupling.friction_flux(q0, grad_p)
             flux_tol = (s.friction_flux_stop * change_2 if final and change_2 is not None
                         else 0.0)
-            fres, _ = friction.solve(q_p, alpha, p_cell, p_wall, u, tol=s.friction_tol,
+            f_tol = s.friction_tol if final else max(s.friction_tol, s.friction_inner_tol)
+            fres, _ = friction.solve(q_p, alpha, p_cell, p_wall, u, tol=f_tol,
                                      rtol=rtol, max_iter=s.max_qp_iterations, coupled=f_term,
                                      phi=fields.phi, wall_mu=wall_mu, flux_tol=flux_tol,
                                      step_start=s.friction_step_start)
@@ -447,7 +449,8 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
             q_s = [a + b for a, b in zip(q_s, coupling.stress_flux(friction.div(u)))]
         pres, q = pressure.solve(phi_total, q_s, p, tol=s.pressure_tol, rtol=rtol,
                                  max_iter=s.max_qp_iterations, coupled=p_term,
-                                 multigrid=s.pressure_solver == PressureSolver.MULTIGRID)
+                                 multigrid=s.pressure_solver == PressureSolver.MULTIGRID,
+                                 mg_sweeps=s.pressure_mg_sweeps)
         p = pres.x
         stats.pressure_iterations += pres.iterations
         stats.pressure_residual = pres.residual
