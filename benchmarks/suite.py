@@ -73,7 +73,7 @@ CASES = {
 
 def scene_data(name: str, yield_set: str | None = None,
                pressure_solver: str | None = None,
-               friction_step_start: float | None = None) -> dict:
+               friction_step_start: float | None = None, solver: dict | None = None) -> dict:
     data = {"time": {"end": 100.0}, **json.loads(json.dumps(CASES[name]))}
     if yield_set is not None:
         data["material"]["yield"] = yield_set
@@ -81,22 +81,37 @@ def scene_data(name: str, yield_set: str | None = None,
         data.setdefault("solver", {})["pressure_solver"] = pressure_solver
     if friction_step_start is not None:
         data.setdefault("solver", {})["friction_step_start"] = friction_step_start
+    if solver:
+        data.setdefault("solver", {}).update(solver)
     return data
+
+
+def solver_variant(text: str) -> dict:
+    """``--solver``'s KEY=VALUE[,KEY=VALUE...] as a [solver] table (values as in TOML: numbers,
+    true / false, quoted strings)."""
+    import tomllib
+    out = {}
+    for item in text.split(","):
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise argparse.ArgumentTypeError(f"{item!r}: expected KEY=VALUE")
+        out[key.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
+    return out
 
 
 def run_case(name: str, steps: int, warmup: int, budget: float | None,
              yield_set: str | None = None, pressure_solver: str | None = None,
-             friction_step_start: float | None = None) -> dict:
+             friction_step_start: float | None = None, solver: dict | None = None) -> dict:
     """Build and time one case in this process (``yield_set``: the scenes' [material] yield,
-    ``pressure_solver`` and ``friction_step_start`` their [solver] settings; default the
-    simulator's)."""
+    ``pressure_solver`` and ``friction_step_start`` their [solver] settings, ``solver`` more
+    [solver] keys; default the simulator's)."""
     import numpy as np
 
     from sandflow.scene import parse_scene
 
     from sandflow.simulation import build
 
-    data = scene_data(name, yield_set, pressure_solver, friction_step_start)
+    data = scene_data(name, yield_set, pressure_solver, friction_step_start, solver)
     compile_s = C.compile_warmup(len(data["domain"]["size"]), bool(data.get("body")))
     rss0 = C.rss_bytes()
     t0 = time.perf_counter()
@@ -106,6 +121,7 @@ def run_case(name: str, steps: int, warmup: int, budget: float | None,
     rec = {"case": name, "yield": model.material.yield_set,
            "pressure_solver": str(model.settings.pressure_solver),
            "friction_step_start": model.settings.friction_step_start,
+           "solver_set": solver or {},
            "dim": model.grid.dim, "grid": list(model.grid.shape),
            "cells": int(np.prod(model.grid.shape)), "cell_size": h,
            "particles": state.count, "bodies": len(state.bodies),
@@ -127,7 +143,9 @@ def report(rec: dict) -> str:
     warm = ", ".join(f"{w:.2f}" for w in rec["warmup_step_seconds"])
     lines = [f"{rec['case']} (yield {rec.get('yield', 'box')}, pressure "
              f"{rec.get('pressure_solver', 'mprgp')}, friction step start "
-             f"{rec.get('friction_step_start', 2.0):g}): grid {g} "
+             f"{rec.get('friction_step_start', 2.0):g}"
+             + "".join(f", {k} {v}" for k, v in rec.get("solver_set", {}).items())
+             + f"): grid {g} "
              f"(h = {rec['cell_size'] * 1000:g} mm), "
              f"{rec['particles']} particles, {rec['bodies']} bodies",
              f"  warm-up (not timed): compile/cache load on a tiny scene "
@@ -177,6 +195,11 @@ def main(argv=None):
     ap.add_argument("--friction-step-start", dest="friction_step_starts", nargs="+", type=float,
                     help="run each case with these [solver] friction_step_start values, one "
                     "after the other (default: the simulator's default)")
+    ap.add_argument("--solver", dest="solver_variants", nargs="+", type=solver_variant,
+                    metavar="KEY=VALUE[,KEY=VALUE]",
+                    help="run each case once per variant, each variant [solver] keys set "
+                    "(e.g. --solver pressure_mg_sweeps=1 pressure_mg_sweeps=2), one after the "
+                    "other")
     ap.add_argument("--worker", metavar="NAME", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     steps = args.steps if args.steps is not None else (2 if args.quick else 5)
@@ -186,7 +209,8 @@ def main(argv=None):
         rec = run_case(args.worker, steps, warmup, args.budget,
                        args.yield_sets[0] if args.yield_sets else None,
                        args.pressure_solvers[0] if args.pressure_solvers else None,
-                       args.friction_step_starts[0] if args.friction_step_starts else None)
+                       args.friction_step_starts[0] if args.friction_step_starts else None,
+                       args.solver_variants[0] if args.solver_variants else None)
         print("RESULT " + json.dumps(rec), flush=True)
         return 0
     if args.list:
@@ -200,10 +224,11 @@ def main(argv=None):
     print(f"{steps} timed steps after {warmup} warm-up step(s) per case; budget "
           f"{args.budget:g} s per case\n", flush=True)
     failed = 0
-    runs = [(name, y, ps, fs) for name in cases for y in (args.yield_sets or [None])
+    runs = [(name, y, ps, fs, sv) for name in cases for y in (args.yield_sets or [None])
             for ps in (args.pressure_solvers or [None])
-            for fs in (args.friction_step_starts or [None])]
-    for name, yield_set, pressure_solver, step_start in runs:
+            for fs in (args.friction_step_starts or [None])
+            for sv in (args.solver_variants or [None])]
+    for name, yield_set, pressure_solver, step_start, variant in runs:
         cmd = [sys.executable, __file__, "--worker", name, "--steps", str(steps),
                "--warmup", str(warmup), "--budget", str(args.budget)]
         if yield_set is not None:
@@ -212,6 +237,8 @@ def main(argv=None):
             cmd += ["--pressure-solver", pressure_solver]
         if step_start is not None:
             cmd += ["--friction-step-start", repr(step_start)]
+        if variant:
+            cmd += ["--solver", ",".join(f"{k}={json.dumps(v)}" for k, v in variant.items())]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
         lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
