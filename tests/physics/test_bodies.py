@@ -353,41 +353,26 @@ def test_a_disc_dropped_on_a_disc_stays_on_it():
     assert np.all(np.abs(np.array([b.v for b in state.bodies])) < 0.5)    # no explosion
 
 
-@pytest.mark.parametrize("dim, bed, yield_set", [(2, 0, None), (3, 0, None), (2, 2, None),
-                                                 (3, 2, "box"), (3, 2, "cone")])
-def test_a_dense_body_dropped_on_the_floor_stays_on_it(dim, bed, yield_set):
+def _drop_on_floor(dim, bed, yield_set=None, seed=0):
     """A disc (2D, 8 cells across, h = 1 cm) or sphere (3D, 3 cells across, h = 2 cm) 8x as
     dense as the sand, dropped at 1 m/s on the bare floor (bed = 0; a little sand rests in a
-    corner, away from it) or into a 2-cell layer of sand: over 0.4-0.5 s (in the layer 0.9-1.0
-    s: the 2D disc squeezes the layer out from under it until about 0.75 s since
-    ``Coupling.gather``, 0.4 s before) its bottom is never more than 0.1 cell below the floor, and its speed stays below 1 mm/s and its centre moves
-    by less than 0.1 mm (in the sand: its height, and it never moves down at 1 mm/s or more).
-    In the 2D layer it does not rest: it rolls to and fro on the floor between the heaps it
-    pushed up, at up to 11 cm/s (measured at 3ead35d and with the contact's Coulomb friction
-    alike: it rolls without slipping; its speed is not asserted there). Before the wall contact
-    (9108726) the disc ended 0.37 cell and the sphere
-    0.42 cell below the floor on the bare floor, where the wall pressures do not stop them
-    (docs/method.md, Rigid bodies).
-
-    The 3D sphere in the layer with the cone (the default): the cone holds the film under it
-    better than the box (it is strong in extension), so at 0.9 s the sphere still rests on 0.15
-    cell of sand it is squeezing out, sinking by 0.006-0.009 cell per 0.1 s (to 0.11 cell at
-    1.5 s); asserted: above the floor, and sinking by under 0.05 cell in the 0.1 s. With the
-    box it is on the floor by 0.75 s, as above."""
+    corner, away from it) or into a bed-cell layer of sand; run to 0.4 s (bare floor) or 0.9 s
+    (layer), then 0.1 s more. Returns (model, the body, its centre at the window's start, per
+    step of the window: (bottom above the floor [cells], speed, vertical velocity))."""
     h, D = (0.01, 8) if dim == 2 else (0.02, 3)
     L = 0.3 if dim == 2 else 0.24
     r = D * h / 2
     top = bed * h if bed else 2 * h
     sand = [{"shape": "box", "min": [0.0] * dim,
              "max": ([L] * (dim - 1) if bed else [2 * h] * (dim - 1)) + [top]}]
-    model, state = make((L,) * dim, h, sand, alpha=0.5, yield_set=yield_set)
+    model, state = make((L,) * dim, h, sand, alpha=0.5, yield_set=yield_set,
+                        particles={"seed": seed} if seed else None)
     volume = np.pi * r * r if dim == 2 else 4 / 3 * np.pi * r**3
     centre = np.full(dim, L / 2)
     centre[-1] = r + (bed * h + 0.01 if bed else 0.02)
     v = np.zeros(dim)
     v[-1] = -1.0
     state.bodies = [RigidBody("sphere", 8 * model.material.density * volume, centre, v, radius=r)]
-    # in the layer it first squeezes the sand out from under it (on the floor by about 0.75 s)
     start = 0.9 if bed else 0.4
     run_to(model, state, start)
     body = state.bodies[0]
@@ -395,17 +380,53 @@ def test_a_dense_body_dropped_on_the_floor_stays_on_it(dim, bed, yield_set):
     record = []
     run_to(model, state, start + 0.1, on_step=lambda *a: record.append(
         ((body.x[-1] - r) / h, np.linalg.norm(body.v), body.v[-1])))
-    record = np.array(record)
+    return model, body, x0, np.array(record)
+
+
+@pytest.mark.parametrize("dim, bed, yield_set", [(2, 0, None), (3, 0, None), (3, 2, "box"),
+                                                 (3, 2, "cone")])
+def test_a_dense_body_dropped_on_the_floor_stays_on_it(dim, bed, yield_set):
+    """``_drop_on_floor``: over the window (0.4-0.5 s on the bare floor, 0.9-1.0 s in the
+    2-cell layer) the body's bottom is never more than 0.1 cell below the floor; on the bare
+    floor its speed stays below 1 mm/s and its centre moves by less than 0.1 mm. Before the
+    wall contact (9108726) the disc ended 0.37 cell and the sphere 0.42 cell below the floor on
+    the bare floor, where the wall pressures do not stop them (docs/method.md, Rigid bodies).
+
+    The 3D sphere in the layer with the cone (the default): the cone holds the film under it
+    better than the box (it is strong in extension), so at 0.9 s the sphere still rests on 0.15
+    cell of sand it is squeezing out, sinking by 0.006-0.009 cell per 0.1 s (to 0.11 cell at
+    1.5 s); asserted: above the floor, and sinking by under 0.05 cell in the 0.1 s. With the
+    box it is on the floor by 0.75 s. The 2D disc in the layer: below."""
+    model, body, x0, record = _drop_on_floor(dim, bed, yield_set)
+    h = model.grid.cell_size
     assert record[:, 0].min() > -0.1, record[:, 0].min()
-    if bed and dim == 3 and model.material.yield_set == "cone":     # still on a thin film
+    if bed and model.material.yield_set == "cone":     # still on a thin film
         assert record[:, 0].min() > 0.0, record[:, 0].min()
         assert x0[-1] - body.x[-1] < 0.05 * h, body.x - x0
-    elif bed:       # it rolls to and fro a little in the sand it displaced: no sinking
-        assert record[:, 2].min() > -1e-3, record[:, 2]
-        assert abs(body.x[-1] - x0[-1]) < 1e-4, body.x - x0
-    else:
+    elif not bed:
         assert record[:, 1].max() < 1e-3, record[:, 1].max()
         assert np.linalg.norm(body.x - x0) < 1e-4, body.x - x0
+
+
+def test_a_dense_disc_dropped_into_a_thin_layer_stays_on_a_film_of_it():
+    """The 2D disc of ``_drop_on_floor`` in the 2-cell layer, over particle seeds 0-4, in the
+    0.9-1.0 s window: it still sits on a film of the sand it is squeezing out (its bottom 0.26-
+    0.63 cell above the floor, measured), in most runs at rest (the median over the seeds sinks
+    by under 0.02 cell: measured 0.0006), and none sinks through the film (each by under 0.5
+    cell). Its motion there is chaotic: it sank by 0.0006 / -0.0009 / 0.0094 / 0.185 / 0.0003
+    cell over seeds 0-4 (seed 3 in an episode of squeezing out, its lowest vertical speed -37
+    mm/s), and the same run with the disc's start 1 ulp higher ended the window 0.013 cell
+    higher instead of 0.0006 lower; so the single trajectory's speed and displacement at the
+    0.1 mm level that were asserted before (seed 0 alone: seeds 2 and 3 failed them) are not a
+    property of the scheme. It also rolls to and fro on the film (not asserted)."""
+    sinks = []
+    for seed in range(5):
+        model, body, x0, record = _drop_on_floor(2, 2, seed=seed)
+        h = model.grid.cell_size
+        assert record[:, 0].min() > 0.0, (seed, record[:, 0].min())
+        sinks.append((x0[-1] - body.x[-1]) / h)
+    assert max(sinks) < 0.5, sinks
+    assert np.median(sinks) < 0.02, sinks
 
 
 def test_a_tilted_box_dropped_on_a_static_collider_lands_flat_on_it():
