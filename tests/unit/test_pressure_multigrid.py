@@ -166,8 +166,8 @@ def test_the_scene_file_chooses_the_pressure_solver():
     assert parse_scene(base).settings.pressure_solver == PressureSolver.MULTIGRID
     chosen = parse_scene({**base, "solver": {"pressure_solver": "mprgp"}})
     assert chosen.settings.pressure_solver == PressureSolver.MPRGP
-    assert parse_scene(base).settings.pressure_mg_sweeps == 1
-    assert parse_scene({**base, "solver": {"pressure_mg_sweeps": 2}}).settings.pressure_mg_sweeps == 2
+    assert parse_scene(base).settings.pressure_mg_sweeps == 2
+    assert parse_scene({**base, "solver": {"pressure_mg_sweeps": 1}}).settings.pressure_mg_sweeps == 1
     from sandflow.scene import SceneError
     with pytest.raises(SceneError, match="pressure_mg_sweeps"):
         parse_scene({**base, "solver": {"pressure_mg_sweeps": 0}})

@@ -162,10 +162,13 @@ class SolverSettings:
     preconditioner). "mprgp": MPRGP warm-started with the previous pass's pressure (the only
     solver before issue 14's multigrid). The density correction's QP keeps MPRGP
     (docs/method.md, "Multigrid for the pressure")."""
-    pressure_mg_sweeps: int = 1
+    pressure_mg_sweeps: int = 2
     """Red-black Gauss-Seidel sweeps before and after each coarse correction of the pressure
     multigrid's V-cycle (``pressure_solver = "multigrid"``) [sweeps]. More sweeps: fewer CG
-    iterations, each dearer; the stopping rule is the same pressure_tol."""
+    iterations, each dearer; the stopping rule is the same pressure_tol. 2 (default since
+    session 15): the pressure phase 27-38% shorter than with 1 (the only value before; runs
+    recorded before this key resume with it), validated side by side (docs/method.md,
+    "Multigrid for the pressure")."""
     friction_flux_stop: float = 0.0
     """The last staggered pass's friction QP stops also once its face flux moves, from one
     residual check to the next (5 iterations), by at most this fraction of what the staggered

@@ -42,9 +42,9 @@ COARSEST = 64
 """Cells of the coarsest level (solved by its pseudo-inverse) at most."""
 OVER = 1.6
 """Scale of the coarse-grid correction (B S's spectrum 1.3-1.8 wide on the unit tests' grids)."""
-SWEEPS = 1
-"""Red-black Gauss-Seidel sweeps before and after each coarse correction, by default
-(``SolverSettings.pressure_mg_sweeps``)."""
+SWEEPS = 2
+"""Red-black Gauss-Seidel sweeps before and after each coarse correction, by default (the
+simulator passes ``SolverSettings.pressure_mg_sweeps``)."""
 
 
 # ------------------------------------------------------------------------------------------
