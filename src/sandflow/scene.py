@@ -245,7 +245,7 @@ def _parse_solver(sol: dict) -> SolverSettings:
     limits = {"flip_ratio": (0, 1), "cfl": (0, 2), "max_dt": (0, 1), "max_correction": (0, 1),
               "density_relaxation": (0, 2),
               "flip_time": (0, 10), "flip_loose_phi": (0, 1.2), "friction_flux_stop": (0, 1),
-              "friction_step_start": (0, 100)}
+              "friction_step_start": (0, 100), "friction_step_share": (0, 1)}
     kwargs = {}
     for key, value in sol.items():
         default = allowed[key].default

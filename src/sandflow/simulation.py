@@ -299,7 +299,7 @@ _MISSING = object()
 
 ADDED_LATER = {("solver", "friction_flux_stop"): 0.0, ("solver", "pressure_solver"): "mprgp",
                ("solver", "friction_step_start"): 2.0, ("solver", "friction_inner_tol"): 0.0,
-               ("solver", "pressure_mg_sweeps"): 1}
+               ("solver", "pressure_mg_sweeps"): 1, ("solver", "friction_step_share"): 1.0}
 """Keys of the effective record added after run folders were written, with the value that does
 what those runs did: a run recorded without one resumes with that value (``as_it_ran``) unless
 the scene sets the key itself, and then only if it sets that value."""

@@ -346,6 +346,9 @@ def test_a_run_recorded_before_a_default_changed_resumes_as_it_ran_unless_told_o
     # no floor and one sweep
     old_run = as_it_ran(scene, {"solver": {}}).settings
     assert (old_run.friction_inner_tol, old_run.pressure_mg_sweeps) == (0.0, 1)
+    assert old_run.friction_step_share == 1.0
+    kept = as_it_ran(scene, {"solver": {"friction_step_share": scene.settings.friction_step_share}})
+    assert kept.settings.friction_step_share == scene.settings.friction_step_share
     kept = as_it_ran(scene, {"solver": {"friction_inner_tol": scene.settings.friction_inner_tol,
                                         "pressure_mg_sweeps": scene.settings.pressure_mg_sweeps}})
     assert kept.settings.friction_inner_tol == scene.settings.friction_inner_tol

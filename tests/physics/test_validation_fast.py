@@ -101,16 +101,26 @@ def test_friction_angle_pic_gives_the_requested_pile():
 @pytest.mark.parametrize("angle", [20.0, 30.0])
 def test_friction_angle_scene_key_with_the_cone(angle):
     """What a user writes: [material] friction_angle = theta with the default solver (FLIP
-    0.95, the cone): mu = tan(theta); the released pile 3 s later stands between theta - 1
-    and asin(tan theta) (21.3 / 35.3 deg). Measured: 21.0 / 30.9 deg (PIC: 21.2 / 33.0)."""
-    data = {"domain": {"size": [1.6, 0.3], "cell_size": H}, "material": {"friction_angle": angle},
-            "time": {"end": 3.0},
-            "sand": [{"shape": "box", "min": [0.6, 0.0], "max": [1.0, 0.15]}]}
-    model, state = build(parse_scene(data))
-    assert model.material.mu == pytest.approx(math.tan(math.radians(angle)))
-    run_to(model, state, 3.0)
-    got = _flank_angle(model, state)
-    assert angle - 1.0 <= got <= math.degrees(math.asin(math.tan(math.radians(angle)))), got
+    0.95, the cone): mu = tan(theta); the released pile 3 s later stands, on the mean of
+    particle seeds 0-2 (as the friction_angle mapping is measured), between theta - 1 and
+    asin(tan theta) (21.3 / 35.3 deg). Measured (56bc85c, seeds 0 / 1 / 2): 20.94 / 21.44 /
+    20.86 (mean 21.08) and 31.18 / 31.59 / 31.30 deg; with the FISTA step started at half the
+    2D bound (friction_step_share 0.5) 20.67 / 21.20 / 21.26 and 31.51 / 31.15 / 31.12. At 20
+    deg the cone's band is 1.34 deg wide, narrower than one seed's spread over seeds and solver
+    variants (20.3-21.5), so a single seed sits on or past its top edge (seed 1 here; seed 0
+    alone was asserted before)."""
+    got = []
+    for seed in range(3):
+        data = {"domain": {"size": [1.6, 0.3], "cell_size": H},
+                "material": {"friction_angle": angle}, "time": {"end": 3.0},
+                "particles": {"seed": seed},
+                "sand": [{"shape": "box", "min": [0.6, 0.0], "max": [1.0, 0.15]}]}
+        model, state = build(parse_scene(data))
+        assert model.material.mu == pytest.approx(math.tan(math.radians(angle)))
+        run_to(model, state, 3.0)
+        got.append(_flank_angle(model, state))
+    mean = float(np.mean(got))
+    assert angle - 1.0 <= mean <= math.degrees(math.asin(math.tan(math.radians(angle)))), got
 
 
 def test_friction_angle_scene_key_with_default_solver():

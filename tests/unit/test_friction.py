@@ -517,3 +517,29 @@ def test_the_staggered_passes_before_the_last_stop_at_friction_inner_tol(inner_t
         assert last[:2] == (ftol, 0.0) and last[2] <= ftol
         for tol, rtol, residual, _ in inner:
             assert tol == max(ftol, inner_tol) and rtol == model.settings.staggered_inner_reduction
+
+
+@pytest.mark.parametrize("yield_set", ["box", "cone"])
+@pytest.mark.parametrize("shape", [(9, 7), (6, 5, 7)])
+def test_step_share_caps_the_start_in_2d_and_for_the_box_too(shape, yield_set):
+    """step_share (``SolverSettings.friction_step_share``) caps the start at step_share x L:
+    1 changes nothing (bit for bit); 0.5 starts the 2D cone and the box at half their bound
+    (where friction_step_start = 1 keeps the fixed step) and reaches the same solution, never
+    with a step below 1 / L; the 3D cone's start is L_int = L / 2 already, so it is unchanged."""
+    from sandflow.solver.friction_cone import ConeFrictionProblem
+    fp, p, p_wall, q_p = _friction_case(shape, 4)
+    if yield_set == "cone":
+        fp = ConeFrictionProblem(fp.mask)
+    x0 = np.random.default_rng(5).standard_normal(fp.packing.size) * 0.1
+    kw = dict(tol=1e-10, max_iter=20000)
+    default, q_default = fp.solve(q_p, 0.5, p, p_wall, x0, **kw)
+    same, _ = fp.solve(q_p, 0.5, p, p_wall, x0, step_share=1.0, **kw)
+    assert same.iterations == default.iterations and np.array_equal(same.x, default.x)
+    half, q_half = fp.solve(q_p, 0.5, p, p_wall, x0, step_share=0.5, **kw)
+    assert half.converged and half.step >= 1.0 / fp.lipschitz
+    if yield_set == "cone" and len(shape) == 3:
+        assert half.iterations == default.iterations and np.array_equal(half.x, default.x)
+    else:
+        assert half.step > default.step and half.matvecs != default.matvecs
+        for a, b in zip(q_half, q_default):
+            assert np.allclose(a, b, rtol=0, atol=1e-7 * np.abs(b).max())

@@ -423,7 +423,7 @@ class FrictionProblem:
 
     def solve(self, q_p, alpha, p_cell, p_wall, x0, *, tol, rtol=0.0, max_iter, coupled=None,
               support=True, compiled=True, phi=None, wall_mu=None, bounds_out=None,
-              flux_tol=0.0, step_start=1.0):
+              flux_tol=0.0, step_start=1.0, step_share=1.0):
         """Returns (QPResult, face flux q = q_p + D2 s) (without the coupling's share in q).
 
         coupled: optional rigid-body coupling term (``coupling.CoupledTerm``, kind "s"): its
@@ -444,7 +444,8 @@ class FrictionProblem:
         most flux_tol (2-norm) from one residual check to the next (``qp_kernels.apgd_friction``).
         step_start: FISTA's step starts at 1 / min(L, step_start lipschitz_interior) (L the
         step bound, with the coupling term's norm added to both) and backtracks (``qp.apgd``'s
-        lipschitz_start; ``SolverSettings.friction_step_start``).
+        lipschitz_start; ``SolverSettings.friction_step_start``); step_share caps that start
+        at step_share times the sand's bound (``SolverSettings.friction_step_share``).
         phi, wall_mu: see ``bounds``;
         bounds_out: a list that receives the bounds used."""
         m = self.bounds(alpha, p_cell, p_wall, phi=phi, wall_mu=wall_mu)
@@ -454,7 +455,8 @@ class FrictionProblem:
         if coupled is not None:
             m[coupled.inert] = 0.0
             lipschitz += coupled.norm_on(m > 0)
-        start = step_start * self.lipschitz_interior + (lipschitz - self.lipschitz)
+        start = (min(step_start * self.lipschitz_interior, step_share * self.lipschitz)
+                 + (lipschitz - self.lipschitz))
         lipschitz_start = start if start < lipschitz else None
         path = self.support_path(np.count_nonzero(m) / max(m.size, 1), coupled is not None,
                                  compiled) if support is True else (support or "all")

@@ -438,7 +438,8 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
             fres, _ = friction.solve(q_p, alpha, p_cell, p_wall, u, tol=f_tol,
                                      rtol=rtol, max_iter=s.max_qp_iterations, coupled=f_term,
                                      phi=fields.phi, wall_mu=wall_mu, flux_tol=flux_tol,
-                                     step_start=s.friction_step_start)
+                                     step_start=s.friction_step_start,
+                                     step_share=s.friction_step_share)
             u = fres.x
             stats.friction_iterations += fres.iterations
             stats.friction_residual = fres.residual
