@@ -276,10 +276,11 @@ def test_a_run_folder_written_before_the_solver_subpackage_resumes_bitwise(tmp_p
     shutil.copytree(data / "run", old)
     assert load_checkpoint(old).frame == 5
     fresh = tmp_path / "fresh"
-    # the run predates the multigrid pressure default: it resumes as it ran (MPRGP), which a
-    # fresh run reproduces with that setting
+    # the run predates the multigrid pressure default and friction_step_share: it resumes as it
+    # ran (MPRGP, no cap on the FISTA start), which a fresh run reproduces with those settings
     assert main(["run", str(data / "scene.toml"), "--out", str(fresh), "--quiet",
-                 "--set", 'solver.pressure_solver="mprgp"']) == 0
+                 "--set", 'solver.pressure_solver="mprgp"',
+                 "--set", "solver.friction_step_share=1"]) == 0
     assert main(["run", str(data / "scene.toml"), "--out", str(old), "--quiet", "--resume"]) == 0
     names = sorted(p.name for p in (fresh / "frames").glob("*.npz"))
     assert names == sorted(p.name for p in (old / "frames").glob("*.npz")) and len(names) == 11

@@ -194,13 +194,16 @@ class SolverSettings:
     need the staggered iteration's own accuracy, and with a good warm start the relative
     reduction alone drives them to about 2 friction_tol. 0 (default): no floor, what runs did
     before this setting [-]."""
-    friction_step_share: float = 1.0
+    friction_step_share: float = 0.5
     """A second cap on where the friction FISTA's step starts: at most 1 / (friction_step_share
     L_sand), L_sand the sand's step bound (the cone's 4 / 8, the box's 8 / 16; with bodies the
     coupling term's norm is added on top), so the step starts at 1 / min(L, friction_step_start
     L_int, friction_step_share L_sand) and backtracks as with friction_step_start. Unlike
-    friction_step_start it reaches 2D and the box, whose bound is their L_int. 1 (default):
-    no cap beyond friction_step_start (what runs did before this setting) [-]."""
+    friction_step_start it reaches 2D and the box, whose bound is their L_int. 0.5 (default
+    since session 15): every yield set starts at half its bound (the 3D cone at L_int = 4 as
+    before), 13-21% fewer 2D friction iterations, validated side by side (docs/method.md,
+    "Backtracking step"); 1: no cap beyond friction_step_start (what runs did before this
+    setting, which they resume with) [-]."""
     max_qp_iterations: int = 3000
     """Cap on the iterations of each QP solve [iterations]."""
     staggered_iterations: int = 3
