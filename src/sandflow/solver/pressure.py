@@ -21,7 +21,7 @@ from .operator_kernels import (face_classes, pressure_apply_2d, pressure_apply_3
 from .grid import axis_first
 from .operators import grad, grad_adjoint
 from .packing import Packing
-from .pressure_multigrid import ActiveSetMultigrid
+from .pressure_multigrid import SWEEPS, ActiveSetMultigrid
 from .qp import QPResult, mprgp
 from .qp_kernels import NO_COUPLING, mprgp_pressure
 
@@ -163,7 +163,7 @@ class PressureProblem:
         return QPResult(x=self._full(res.x), iterations=res.iterations, matvecs=res.matvecs,
                         residual=res.residual, converged=res.converged)
 
-    def solve_multigrid(self, b, x0, *, tol, rtol=0.0, max_iter, sweeps=1) -> QPResult:
+    def solve_multigrid(self, b, x0, *, tol, rtol=0.0, max_iter, sweeps=SWEEPS) -> QPResult:
         """``solve_compiled`` (no coupling) warm-started by the active-set multigrid solve
         (``pressure_multigrid.ActiveSetMultigrid``, its conjugate gradients stopped at half the
         tolerance): MPRGP then stops on the same KKT residual, max(tol, rtol * the residual at
@@ -204,7 +204,7 @@ class PressureProblem:
         return c
 
     def solve(self, phi, q_known, x0, *, tol, rtol=0.0, max_iter, coupled=None,
-              multigrid=False, mg_sweeps=1):
+              multigrid=False, mg_sweeps=SWEEPS):
         """Returns (QPResult, total face flux q = q_known - (1 + E) D1 p).
 
         coupled: optional rigid-body coupling term (``coupling.CoupledTerm``, kind "p"): its

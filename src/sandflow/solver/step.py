@@ -420,8 +420,8 @@ def solve_stresses(model: Model, region: Region, state: State, fields: GridField
     # inexact staggered passes: before the last pass the QPs need only be as accurate as the
     # staggered iteration itself, so each stops once it has cut its KKT residual by the factor
     # staggered_inner_reduction (or reached its tolerance, for friction at least
-    # friction_inner_tol); the last pass (cap reached, or the
-    # flux change below staggered_tol after a pass) is solved to the full tolerances
+    # friction_inner_tol); the last pass (cap reached, or the flux change below staggered_tol
+    # after a pass) is solved to the full tolerances
     final = s.staggered_iterations <= 1 or alpha == 0
     for it in range(s.staggered_iterations):
         final = final or it == s.staggered_iterations - 1
