@@ -504,7 +504,7 @@ def test_the_staggered_passes_before_the_last_stop_at_friction_inner_tol(inner_t
 
     def recorded(self, *a, **kw):
         out = solve(self, *a, **kw)
-        calls.append((kw["tol"], kw["rtol"], out[0].residual, out[0].iterations))
+        calls.append((kw["tol"], kw["rtol"], out[0].residual))
         return out
     monkeypatch.setattr(friction.FrictionProblem, "solve", recorded)
     model, state = make((0.4, 0.2), 0.02, [{"shape": "box", "min": [0.1, 0.0], "max": [0.3, 0.12]}],
@@ -515,7 +515,8 @@ def test_the_staggered_passes_before_the_last_stop_at_friction_inner_tol(inner_t
         assert len(step_calls) == stats.staggered_iterations
         *inner, last = step_calls
         assert last[:2] == (ftol, 0.0) and last[2] <= ftol
-        for tol, rtol, residual, _ in inner:
+        assert inner, "no staggered pass before the last"
+        for tol, rtol, _ in inner:
             assert tol == max(ftol, inner_tol) and rtol == model.settings.staggered_inner_reduction
 
 

@@ -445,7 +445,8 @@ class FrictionProblem:
         step_start: FISTA's step starts at 1 / min(L, step_start lipschitz_interior) (L the
         step bound, with the coupling term's norm added to both) and backtracks (``qp.apgd``'s
         lipschitz_start; ``SolverSettings.friction_step_start``); step_share caps that start
-        at step_share times the sand's bound (``SolverSettings.friction_step_share``).
+        at step_share times the sand's bound (``SolverSettings.friction_step_share``, which the
+        step passes: 0.5 by default; this function's 1 is no cap, the fixed step in 2D).
         phi, wall_mu: see ``bounds``;
         bounds_out: a list that receives the bounds used."""
         m = self.bounds(alpha, p_cell, p_wall, phi=phi, wall_mu=wall_mu)
